@@ -1,0 +1,1 @@
+"""Gait data in: dataset registry, readers, preprocessing to periodic gait cycles."""
