@@ -1,0 +1,152 @@
+"""``CurveSet``: the NURBS curves of every coordinate of one gait cycle."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.curves import nurbs
+from gaitpredict.errors import GaitError
+
+
+@dataclass(frozen=True)
+class CurveSet:
+    """Curves of all model coordinates for one gait cycle.
+
+    ``positions``, ``values``, ``weights``: (ncoord x K) control points; values in rad or m.
+    ``pelvis_tx`` is the periodic deviation from steady progression at ``stride_length_m`` per cycle.
+    """
+
+    name: str
+    coordinate_names: tuple[str, ...]
+    positions: np.ndarray
+    values: np.ndarray
+    weights: np.ndarray
+    stride_time_s: float
+    stride_length_m: float
+
+    @property
+    def n_control(self) -> int:
+        return self.positions.shape[1]
+
+    def curve(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        j = self.coordinate_names.index(name)
+        return self.positions[j], self.values[j], self.weights[j]
+
+    def evaluate(self, phase: np.ndarray, *, period_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint targets at ``phase`` (n,) (unwrapped: phase 1.5 is mid second cycle).
+
+        Returns positions (n x ncoord) in rad/m and velocities (n x ncoord) in rad/s, m/s for a
+        cycle lasting ``period_s`` (default: the reference stride time).
+        """
+        period = period_s or self.stride_time_s
+        phase = np.asarray(phase, dtype=float)
+        frac = np.mod(phase, 1.0)
+        q = np.empty((phase.shape[0], len(self.coordinate_names)))
+        qd = np.empty_like(q)
+        for j in range(len(self.coordinate_names)):
+            y, dy, _ = nurbs.evaluate(self.positions[j], self.values[j], self.weights[j], frac)
+            q[:, j] = y
+            qd[:, j] = dy / period
+        if "pelvis_tx" in self.coordinate_names:
+            j = self.coordinate_names.index("pelvis_tx")
+            q[:, j] += self.stride_length_m * phase
+            qd[:, j] += self.stride_length_m / period
+        return q, qd
+
+    #: Samples per cycle of the tabulated fast path (Hermite error ~1e-9 rad at this density).
+    TABLE_SAMPLES = 2048
+
+    @cached_property
+    def _table(self) -> tuple[np.ndarray, np.ndarray]:
+        """Values and phase-derivatives of every periodic curve at k / TABLE_SAMPLES, k = 0..N."""
+        n = self.TABLE_SAMPLES
+        grid = np.arange(n + 1) / n
+        y = np.empty((n + 1, len(self.coordinate_names)))
+        dy = np.empty_like(y)
+        for j in range(len(self.coordinate_names)):
+            y[:, j], dy[:, j], _ = nurbs.evaluate(self.positions[j], self.values[j], self.weights[j], grid)
+        y[-1], dy[-1] = y[0], dy[0]
+        return y, dy
+
+    def targets(self, phase: np.ndarray) -> np.ndarray:
+        """Fast curve positions (n x ncoord) at unwrapped ``phase``: cubic Hermite interpolation of
+        a dense table of the exact curves (``evaluate`` is the exact path; pelvis_tx included)."""
+        y, dy = self._table
+        n = self.TABLE_SAMPLES
+        phase = np.asarray(phase, dtype=float)
+        s = np.mod(phase, 1.0) * n
+        i = np.minimum(s.astype(np.int64), n - 1)
+        t = (s - i)[:, None]
+        h = 1.0 / n
+        t2, t3 = t * t, t * t * t
+        q = ((2 * t3 - 3 * t2 + 1) * y[i] + (t3 - 2 * t2 + t) * h * dy[i]
+             + (-2 * t3 + 3 * t2) * y[i + 1] + (t3 - t2) * h * dy[i + 1])
+        if "pelvis_tx" in self.coordinate_names:
+            q[:, self.coordinate_names.index("pelvis_tx")] += self.stride_length_m * phase
+        return q
+
+    def with_values(self, values: np.ndarray, *, name: str | None = None) -> CurveSet:
+        return CurveSet(name or self.name, self.coordinate_names, self.positions, values, self.weights,
+                        self.stride_time_s, self.stride_length_m)
+
+    def save(self, path: str | Path) -> None:
+        meta = {"name": self.name, "coordinate_names": list(self.coordinate_names),
+                "stride_time_s": self.stride_time_s, "stride_length_m": self.stride_length_m}
+        np.savez(Path(path), __kind__=np.array("CurveSet"), __meta__=np.array(json.dumps(meta)),
+                 positions=self.positions, values=self.values, weights=self.weights)
+
+    @staticmethod
+    def load(path: str | Path) -> CurveSet:
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                if str(z["__kind__"]) != "CurveSet":
+                    raise GaitError(f"{path}: expected a CurveSet .npz, found {z['__kind__']}")
+                meta = json.loads(str(z["__meta__"]))
+                return CurveSet(meta["name"], tuple(meta["coordinate_names"]), z["positions"], z["values"],
+                                z["weights"], meta["stride_time_s"], meta["stride_length_m"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise GaitError(f"{path}: cannot read CurveSet .npz ({exc})") from None
+
+
+LIBRARY_DIR = Path(__file__).parent / "library"
+
+
+def default_library() -> list[CurveSet]:
+    """The built-in reference library: fitted curves of the 11 C0 cycles of Falisse et al. (2019).
+
+    Derived by ``gaitpredict curves build-library``; needs no network and no dataset cache.
+    """
+    files = sorted(LIBRARY_DIR.glob("C0-*.npz"), key=lambda p: int(p.stem.split("-")[1]))
+    if not files:
+        raise GaitError(f"no built-in reference library in {LIBRARY_DIR}; run: gaitpredict curves build-library")
+    sets = [CurveSet.load(f) for f in files]
+    for s in sets:
+        if s.coordinate_names != C.COORDINATES:
+            raise GaitError(f"{s.name}: library coordinates do not match the model")
+    return sets
+
+
+def select(library: list[CurveSet], spec: str) -> list[CurveSet]:
+    """Cycles by 1-based spec: ``"1-8"``, ``"3"``, ``"1,4,9-11"``."""
+    chosen = []
+    for part in spec.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-"))
+                ids = range(a, b + 1)
+            else:
+                ids = [int(part)]
+        except ValueError:
+            raise GaitError(f"cycle selection {spec!r}: expected e.g. 1-8 or 1,3,9-11") from None
+        for i in ids:
+            if not 1 <= i <= len(library):
+                raise GaitError(f"cycle selection {spec!r}: cycle {i} out of range 1..{len(library)}")
+            chosen.append(library[i - 1])
+    return chosen

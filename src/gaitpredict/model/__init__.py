@@ -1,0 +1,1 @@
+"""The subject-specific skeleton, written into MJCF from the C0 subject's segment figures."""

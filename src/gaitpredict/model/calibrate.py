@@ -1,0 +1,63 @@
+"""Calibration of the foot contact spheres on the reference kinematics.
+
+The contact spheres' heights in the foot frames are set so that, in mid-stance (15-35 % of the
+cycle for the right foot, 65-85 % for the left), when the foot is flat, each sphere just touches
+the floor (y = 0) on average over the C0 cycles posed by the measured coordinates. This absorbs the
+offset between the lab's floor and the model's foot geometry. (The model's toes are welded, so at
+toe-off the forefoot spheres sink a little: the real foot bends at the toes there.)
+Regenerate with ``gaitpredict model calibrate`` (needs the falisse2019 dataset).
+"""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+
+from gaitpredict.data.artefacts import GaitCycle
+from gaitpredict.model import skeleton
+
+#: Penetration (m) of the lowest sphere point at its lowest reference pose.
+PENETRATION_M = 0.002
+
+_SPHERES = {"heel": ("heel_r", "heel_l"), "ball": ("ball_lat_r", "ball_med_r", "ball_lat_l", "ball_med_l"),
+            "toe": ("toe_r", "toe_l")}
+
+
+MID_STANCE = (0.15, 0.35)
+
+
+def mid_stance_heights(cycles: list[GaitCycle], contacts: dict, cfg=skeleton.ModelConfig()) -> dict[str, float]:
+    """Mean centre height (m) of each sphere group in its foot's mid-stance, over the cycles."""
+    model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg, contacts=contacts))
+    data = mujoco.MjData(model)
+    heights = {k: [] for k in _SPHERES}
+    for cyc in cycles:
+        phase = cyc.phase
+        for k, qpos in enumerate(skeleton.qpos_from_coordinates(cyc.values)):
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(model, data)
+            for group, names in _SPHERES.items():
+                for n in names:
+                    shift = 0.0 if n.endswith("_r") else 0.5
+                    if MID_STANCE[0] <= (phase[k] - shift) % 1.0 <= MID_STANCE[1]:
+                        heights[group].append(float(data.geom(n).xpos[1]))
+    return {k: float(np.mean(v)) for k, v in heights.items()}
+
+
+def calibrate_contacts(cycles: list[GaitCycle], cfg=skeleton.ModelConfig(), iterations: int = 3) -> dict:
+    """Contact sphere positions with heights fitted to the cycles (see module docstring)."""
+    contacts = dict(skeleton.figures()["contacts"])
+    target = cfg.foot_sphere_radius_m - PENETRATION_M
+    for _ in range(iterations):
+        lows = mid_stance_heights(cycles, contacts, cfg)
+        for group in _SPHERES:
+            contacts[f"{group}_y"] = contacts[f"{group}_y"] + (target - lows[group])
+    return contacts
+
+
+def write_contacts(contacts: dict) -> None:
+    fig = skeleton.figures()
+    fig["contacts"] = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in contacts.items()}
+    skeleton.FIGURES.write_text(json.dumps(fig, indent=1))

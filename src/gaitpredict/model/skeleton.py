@@ -1,0 +1,266 @@
+"""MJCF skeleton of the C0 subject (29 DOF, primitive geoms, torque servo at every non-root DOF).
+
+The world is OpenSim's ground frame: y up, x forward, z to the right. Figures (masses, centres of
+mass, inertias, joint locations, axes, ranges) come from ``subject1.json``, extracted from the
+subject's scaled OpenSim model (Falisse et al. 2019). Simplifications, each deliberate:
+
+- the knee is a pin joint about z (the subject's model has no coupled knee translation);
+- mtp, radioulnar and wrist joints are welded (toes, radius and hand ride on their parents);
+- segments are capsules, spheres and boxes; feet touch the ground only through contact spheres
+  under the heel, the forefoot and the toes (heights calibrated on the C0 reference, see
+  ``calibrate_contacts``);
+- the pelvis hangs on a free joint; its orientation is OpenSim's body-fixed Z-X-Y sequence
+  (tilt, list, rotation).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gaitpredict import coordinates as C
+
+FIGURES = Path(__file__).with_name("subject1.json")
+
+#: Torque limits (N m) per joint group: about twice the peak net joint moments of healthy walking
+#: (hip ~1.0-1.5, knee ~0.5-1.0, ankle ~1.5-1.7 N m/kg; Winter, Biomechanics and Motor Control of
+#: Human Movement, 4th ed., 2009) and below the maximal isometric strengths of adults used in the
+#: gait2392 actuators' optimal forces (Anderson & Pandy 1999, 2001).
+TORQUE_LIMIT_NM = {
+    "hip": 250.0, "knee": 250.0, "ankle": 200.0, "subtalar": 100.0,
+    "lumbar": 300.0, "arm": 100.0, "elbow": 60.0,
+}
+
+#: Contact-bit layout: floor / right leg / left leg / upper body / feet. Thighs and shanks collide
+#: with each other across legs and with the floor; the upper body and the feet' contact spheres
+#: collide only with the floor (feet pass through each other: the primitive feet are wider than
+#: the subject's in narrow gait, and foot-foot brushing is not what the leg-collision term measures).
+_FLOOR, _RIGHT, _LEFT, _UPPER, _FEET = 1, 2, 4, 8, 16
+_SIDE_BITS = {"r": _RIGHT, "l": _LEFT}
+
+
+def joint_group(coordinate: str) -> str:
+    """Joint group of an actuated coordinate (keys of ``TORQUE_LIMIT_NM`` and the gain config)."""
+    base = coordinate.removesuffix("_r").removesuffix("_l")
+    return {"hip_flexion": "hip", "hip_adduction": "hip", "hip_rotation": "hip", "knee_angle": "knee",
+            "ankle_angle": "ankle", "subtalar_angle": "subtalar", "arm_flex": "arm", "arm_add": "arm",
+            "arm_rot": "arm", "elbow_flex": "elbow"}.get(base, "lumbar" if base.startswith("lumbar") else base)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Physics settings of the skeleton."""
+
+    timestep_s: float = 0.002
+    #: SPD stiffness (N m / rad) per joint group; damping kd = 2 sqrt(kp * inertia-scale) set below.
+    kp_hip: float = 600.0
+    kp_knee: float = 500.0
+    kp_ankle: float = 400.0
+    kp_subtalar: float = 200.0
+    kp_lumbar: float = 600.0
+    kp_arm: float = 100.0
+    kp_elbow: float = 50.0
+    #: Damping ratio-like factor: kd = damping_factor * sqrt(kp) (N m s / rad).
+    damping_factor: float = 1.4
+    friction: float = 1.0
+    foot_sphere_radius_m: float = 0.025
+
+    def kp(self, group: str) -> float:
+        return getattr(self, f"kp_{group}")
+
+    def kd(self, group: str) -> float:
+        return self.damping_factor * float(np.sqrt(self.kp(group)))
+
+
+def figures() -> dict:
+    return json.loads(FIGURES.read_text())
+
+
+def _v(x) -> str:
+    return " ".join(f"{float(a):.6g}" for a in x)
+
+
+def _inertial(b: dict) -> str:
+    return (f'<inertial pos="{_v(b["mass_center"])}" mass="{b["mass"]:.6g}" '
+            f'diaginertia="{_v(b["inertia_xx_yy_zz"])}"/>')
+
+
+def _capsule(name, a, b, r, bits, aff) -> str:
+    return (f'<geom name="{name}" type="capsule" fromto="{_v(a)} {_v(b)}" size="{r}" '
+            f'contype="{bits}" conaffinity="{aff}" material="body"/>')
+
+
+def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None) -> str:
+    """MJCF text of the skeleton."""
+    fig = figures()
+    B = fig["bodies"]
+    contacts = contacts or fig["contacts"]
+    r_foot = cfg.foot_sphere_radius_m
+    out: list[str] = []
+
+    def joints(body: str) -> str:
+        s = []
+        rng = B[body]["coordinates"]
+        for ax in B[body]["rotation_axes"]:
+            name = ax["coordinate"]
+            if name not in C.ACTUATED:
+                continue
+            lo, hi = rng[name]
+            s.append(f'<joint name="{name}" type="hinge" axis="{_v(ax["axis"])}" range="{lo:.6g} {hi:.6g}"/>')
+        return "".join(s)
+
+    def loc(body):
+        return _v(B[body]["location_in_parent"])
+
+    def leg(side: str) -> str:
+        bit = _SIDE_BITS[side]
+        other = _LEFT if side == "r" else _RIGHT
+        aff = _FLOOR | other
+        z = 1.0 if side == "r" else -1.0
+        knee = B[f"tibia_{side}"]["location_in_parent"]
+        ankle = B[f"talus_{side}"]["location_in_parent"]
+        toes = B[f"toes_{side}"]["location_in_parent"]
+        c = contacts
+        foot_geoms = (
+            f'<geom name="heel_{side}" type="sphere" pos="{_v([c["heel_x"], c["heel_y"], 0])}" size="{r_foot}" '
+            f'contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
+            f'<geom name="ball_lat_{side}" type="sphere" pos="{_v([c["ball_x"], c["ball_y"], z * c["ball_z"]])}" '
+            f'size="{r_foot}" contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
+            f'<geom name="ball_med_{side}" type="sphere" pos="{_v([c["ball_x"], c["ball_y"], -z * c["ball_z"]])}" '
+            f'size="{r_foot}" contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
+            f'<geom name="sole_{side}" type="box" pos="{_v([0.09, c["heel_y"], 0])}" size="0.1 0.012 0.04" '
+            f'contype="0" conaffinity="0" material="body"/>'
+        )
+        return (
+            f'<body name="femur_{side}" pos="{loc(f"femur_{side}")}">{_inertial(B[f"femur_{side}"])}{joints(f"femur_{side}")}'
+            + _capsule(f"thigh_{side}", [0, -0.10, 0], [knee[0], knee[1] + 0.05, knee[2]], 0.045, bit, aff)
+            + f'<body name="tibia_{side}" pos="{_v(knee)}">{_inertial(B[f"tibia_{side}"])}{joints(f"tibia_{side}")}'
+            + _capsule(f"shank_{side}", [0, -0.03, 0], [ankle[0], ankle[1] + 0.12, ankle[2]], 0.035, bit, aff)
+            + f'<body name="talus_{side}" pos="{_v(ankle)}">{_inertial(B[f"talus_{side}"])}{joints(f"talus_{side}")}'
+            + f'<body name="calcn_{side}" pos="{loc(f"calcn_{side}")}">{_inertial(B[f"calcn_{side}"])}{joints(f"calcn_{side}")}'
+            + foot_geoms
+            + f'<body name="toes_{side}" pos="{_v(toes)}">{_inertial(B[f"toes_{side}"])}'
+            + f'<geom name="toe_{side}" type="sphere" pos="{_v([c["toe_x"], c["toe_y"], 0])}" size="{r_foot}" '
+              f'contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
+            + "</body></body></body></body></body>"
+        )
+
+    def arm(side: str) -> str:
+        elbow = B[f"ulna_{side}"]["location_in_parent"]
+        rad = np.array(B[f"radius_{side}"]["location_in_parent"])
+        hand = rad + np.array(B[f"hand_{side}"]["location_in_parent"])
+        # Radius and hand are welded to the ulna: their mass and inertia ride on the ulna body.
+        return (
+            f'<body name="humerus_{side}" pos="{loc(f"humerus_{side}")}">{_inertial(B[f"humerus_{side}"])}'
+            f'{joints(f"humerus_{side}")}'
+            + _capsule(f"upper_arm_{side}", [0, -0.03, 0], [elbow[0], elbow[1] + 0.03, elbow[2]], 0.035, _UPPER, _FLOOR)
+            + f'<body name="ulna_{side}" pos="{_v(elbow)}">{_inertial(B[f"ulna_{side}"])}{joints(f"ulna_{side}")}'
+            + _capsule(f"forearm_{side}", [0, -0.02, 0], list(hand), 0.03, _UPPER, _FLOOR)
+            + f'<body name="radius_{side}" pos="{_v(rad)}">{_inertial(B[f"radius_{side}"])}</body>'
+            + f'<body name="hand_{side}" pos="{_v(hand)}">{_inertial(B[f"hand_{side}"])}'
+            + f'<geom name="hand_{side}" type="sphere" pos="0 -0.06 0" size="0.04" contype="{_UPPER}" '
+              f'conaffinity="{_FLOOR}" material="body"/></body>'
+            + "</body></body>"
+        )
+
+    torso = (
+        f'<body name="torso" pos="{loc("torso")}">{_inertial(B["torso"])}{joints("torso")}'
+        + _capsule("trunk", [0, 0.08, 0], [0, 0.40, 0], 0.11, _UPPER, _FLOOR)
+        + f'<geom name="head" type="sphere" pos="0 0.62 0" size="0.1" contype="{_UPPER}" conaffinity="{_FLOOR}" '
+          'material="body"/>'
+        + arm("r") + arm("l") + "</body>"
+    )
+    actuators = []
+    for name in C.ACTUATED:
+        g = joint_group(name)
+        kp, kd = cfg.kp(g), cfg.kd(g)
+        # SPD (Tan et al. 2011) with MuJoCo's implicit damping: the position error uses the
+        # predicted position q + dt qdot, i.e. an extra damping kp * dt, integrated implicitly.
+        kv = kd + kp * cfg.timestep_s
+        lim = TORQUE_LIMIT_NM[g]
+        actuators.append(
+            f'<general name="{name}" joint="{name}" gaintype="fixed" biastype="affine" gainprm="{kp:.6g}" '
+            f'biasprm="0 {-kp:.6g} {-kv:.6g}" forcelimited="true" forcerange="{-lim} {lim}"/>'
+        )
+    sensors = []
+    for side in "rl":
+        sensors.append(f'<contact name="grf_{side}" subtree1="calcn_{side}" geom2="floor" data="found force" '
+                       'reduce="netforce"/>')
+    for body in ("pelvis", "femur_r", "tibia_r", "femur_l", "tibia_l"):
+        sensors.append(f'<contact name="fall_{body}" body1="{body}" geom2="floor" data="found"/>')
+    sensors.append('<contact name="fall_upper" subtree1="torso" geom2="floor" data="found"/>')
+    sensors.append('<contact name="legs" subtree1="femur_r" subtree2="femur_l" data="found"/>')
+    out.append(f"""<mujoco model="gaitpredict_subject1">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{cfg.timestep_s}" gravity="0 -9.81 0" integrator="implicitfast" cone="pyramidal"/>
+  <size memory="8M"/>
+  <visual><quality shadowsize="0"/><global offwidth="1280" offheight="720"/></visual>
+  <default><geom friction="{cfg.friction} 0.005 0.0001" solref="0.01 1"/><joint damping="0.5" armature="0.01"/></default>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1=".85 .87 .9" rgb2=".7 .72 .76" width="256" height="256"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+    <material name="body" rgba=".78 .62 .52 1"/>
+    <material name="foot" rgba=".25 .3 .45 1"/>
+  </asset>
+  <worldbody>
+    <light pos="0 4 2" dir="0 -1 -0.4" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 1" zaxis="0 1 0" material="grid" contype="{_FLOOR}"
+          conaffinity="{_RIGHT | _LEFT | _UPPER | _FEET}"/>
+    <body name="pelvis" pos="0 0.95 0">
+      <freejoint name="pelvis"/>
+      {_inertial(B["pelvis"])}
+      <camera name="follow" mode="trackcom" pos="0.2 0.1 3.2" xyaxes="1 0 0 0 1 0"/>
+      <camera name="side" mode="trackcom" pos="1.2 0.2 2.8" xyaxes="0.92 0 -0.39 0 1 0"/>
+      {_capsule("hips", [-0.07, 0, -0.085], [-0.07, 0, 0.085], 0.075, _UPPER, _FLOOR)}
+      {leg("r")}
+      {leg("l")}
+      {torso}
+    </body>
+  </worldbody>
+  <actuator>{"".join(actuators)}</actuator>
+  <sensor>{"".join(sensors)}</sensor>
+</mujoco>""")
+    return "\n".join(out)
+
+
+@lru_cache(maxsize=8)
+def load_model(cfg: ModelConfig = ModelConfig()) -> mujoco.MjModel:
+    """Compiled model (cached per config)."""
+    return mujoco.MjModel.from_xml_string(build_mjcf(cfg))
+
+
+def qpos_from_coordinates(q: np.ndarray) -> np.ndarray:
+    """MuJoCo qpos (n x 30) from model coordinates (n x 29), rad / m."""
+    q = np.atleast_2d(q)
+    out = np.empty((q.shape[0], 30))
+    out[:, 0:3] = q[:, 3:6]
+    quat_xyzw = Rotation.from_euler("ZXY", q[:, 0:3]).as_quat()
+    out[:, 3] = quat_xyzw[:, 3]
+    out[:, 4:7] = quat_xyzw[:, 0:3]
+    out[:, 7:] = q[:, 6:]
+    return out
+
+
+def coordinates_from_qpos(qpos: np.ndarray) -> np.ndarray:
+    """Model coordinates (n x 29) from MuJoCo qpos (n x 30)."""
+    qpos = np.atleast_2d(qpos)
+    out = np.empty((qpos.shape[0], 29))
+    out[:, 3:6] = qpos[:, 0:3]
+    quat_xyzw = np.concatenate([qpos[:, 4:7], qpos[:, 3:4]], axis=1)
+    out[:, 0:3] = Rotation.from_quat(quat_xyzw).as_euler("ZXY")
+    out[:, 6:] = qpos[:, 7:]
+    return out
+
+
+def qvel_from_qpos(model: mujoco.MjModel, qpos_a: np.ndarray, qpos_b: np.ndarray, dt: float) -> np.ndarray:
+    """Velocities (n x nv) taking qpos_a to qpos_b in dt seconds (MuJoCo's own differentiation)."""
+    out = np.empty((qpos_a.shape[0], model.nv))
+    for i in range(qpos_a.shape[0]):
+        mujoco.mj_differentiatePos(model, out[i], dt, qpos_a[i], qpos_b[i])
+    return out

@@ -1,0 +1,1 @@
+"""The correction policy: imitation environment, reward, PPO training, numpy inference."""

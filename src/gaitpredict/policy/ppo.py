@@ -1,0 +1,371 @@
+"""A compact PPO (clipped surrogate, GAE) for the correction policy, readable top to bottom.
+
+Data collection: ``n_workers`` processes each step ``envs_per_worker`` environments; the main
+process runs the policy on the whole batch. Observation normalisation with running statistics.
+Checkpoints every ``checkpoint_every_s``; ``resume`` continues from the last one.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing as mp
+import os
+import platform
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict.policy.env import EnvConfig
+from gaitpredict.policy.mlp import NumpyPolicy
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Every PPO hyperparameter."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    #: 1-based C0 cycles to train on.
+    clips: str = "1-8"
+    seed: int = 1
+    total_steps: int = 5_000_000
+    n_workers: int = 2
+    envs_per_worker: int = 16
+    #: Policy steps per environment per iteration (batch = n_workers * envs_per_worker * this).
+    rollout_steps: int = 128
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    learning_rate: float = 3e-4
+    epochs: int = 5
+    minibatch: int = 1024
+    value_coef: float = 0.5
+    max_grad_norm: float = 1.0
+    hidden: tuple[int, ...] = (256, 256)
+    #: Initial log standard deviation of the action noise (actions in [-1, 1]).
+    log_std_init: float = -1.0
+    #: Final log std, reached linearly at total_steps (noise annealing).
+    log_std_final: float = -1.6
+    checkpoint_every_s: float = 120.0
+    torch_threads: int = 1
+
+
+# -- environment workers --------------------------------------------------------------------
+
+def _worker(remote, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.SeedSequence):
+    from gaitpredict.curves.curveset import default_library, select
+    from gaitpredict.policy.env import ImitationEnv
+
+    os.environ["OMP_NUM_THREADS"] = "1"
+    curves = select(default_library(), clips)
+    envs = [ImitationEnv(curves, cfg) for _ in range(n_env)]
+    seeds = seed_seq.generate_state(n_env)
+    obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(envs, seeds)])
+    remote.send(obs)
+    while True:
+        cmd, data = remote.recv()
+        if cmd == "close":
+            remote.close()
+            return
+        n = len(envs)
+        o = np.empty_like(obs)
+        rew, term, trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
+        final = np.zeros_like(obs)
+        ep_info = []
+        for i, e in enumerate(envs):
+            o[i], rew[i], term[i], trunc[i], info = e.step(data[i])
+            if term[i] or trunc[i]:
+                final[i] = o[i]
+                ep_info.append((e.sim.steps * e.sim.dt, e.sim.tracker.cycles_completed))
+                o[i] = e.reset()[0]
+        remote.send((o, rew, term, trunc, final, ep_info))
+
+
+class VecEnv:
+    """Environments spread over worker processes; stepped in lockstep."""
+
+    def __init__(self, cfg: PPOConfig, seed_seq: np.random.SeedSequence):
+        ctx = mp.get_context("spawn")
+        self.remotes, self.procs = [], []
+        for child_seq in seed_seq.spawn(cfg.n_workers):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_worker, args=(child, cfg.clips, cfg.env, cfg.envs_per_worker, child_seq),
+                            daemon=True)
+            p.start()
+            self.remotes.append(parent)
+            self.procs.append(p)
+        self.obs = np.concatenate([r.recv() for r in self.remotes])
+        self.n = self.obs.shape[0]
+
+    def step(self, actions: np.ndarray):
+        k = self.n // len(self.remotes)
+        for i, r in enumerate(self.remotes):
+            r.send(("step", actions[i * k:(i + 1) * k]))
+        parts = [r.recv() for r in self.remotes]
+        out = [np.concatenate([p[j] for p in parts]) for j in range(5)]
+        infos = [x for p in parts for x in p[5]]
+        self.obs = out[0]
+        return (*out, infos)
+
+    def close(self):
+        for r in self.remotes:
+            try:
+                r.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self.procs:
+            p.join(timeout=5)
+
+
+# -- networks ---------------------------------------------------------------------------------
+
+def _mlp(torch, sizes, out_scale):
+    layers = []
+    for i in range(len(sizes) - 1):
+        lin = torch.nn.Linear(sizes[i], sizes[i + 1])
+        torch.nn.init.orthogonal_(lin.weight, gain=np.sqrt(2) if i < len(sizes) - 2 else out_scale)
+        torch.nn.init.zeros_(lin.bias)
+        layers.append(lin)
+        if i < len(sizes) - 2:
+            layers.append(torch.nn.Tanh())
+    return torch.nn.Sequential(*layers)
+
+
+class RunningNorm:
+    """Running mean / variance of observations (Chan et al. parallel update)."""
+
+    def __init__(self, n: int):
+        self.mean, self.var, self.count = np.zeros(n), np.ones(n), 1e-4
+
+    def update(self, x: np.ndarray) -> None:
+        bm, bv, bc = x.mean(0), x.var(0), x.shape[0]
+        delta = bm - self.mean
+        tot = self.count + bc
+        self.mean = self.mean + delta * bc / tot
+        self.var = (self.var * self.count + bv * bc + delta**2 * self.count * bc / tot) / tot
+        self.count = tot
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(self.var) + 1e-6
+
+
+# -- training ---------------------------------------------------------------------------------
+
+def _git_hash() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _to_dict(cfg) -> dict:
+    return json.loads(json.dumps(asdict(cfg), default=list))
+
+
+class Trainer:
+    """PPO training run living in ``run_dir`` (config, versions, metrics, checkpoints, policy)."""
+
+    def __init__(self, cfg: PPOConfig, run_dir: Path, *, progress: bool = True):
+        import torch
+
+        self.torch = torch
+        torch.set_num_threads(cfg.torch_threads)
+        self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        torch.manual_seed(cfg.seed)
+        from gaitpredict.sim.simulator import Simulator
+
+        n_obs = Simulator(cfg.env.sim).obs_size
+        self.actor = _mlp(torch, (n_obs, *cfg.hidden, 23), 0.01)
+        self.critic = _mlp(torch, (n_obs, *cfg.hidden, 1), 1.0)
+        self.log_std = torch.nn.Parameter(torch.full((23,), cfg.log_std_init))
+        self.opt = torch.optim.Adam([*self.actor.parameters(), *self.critic.parameters()], lr=cfg.learning_rate,
+                                    eps=1e-5)
+        self.norm = RunningNorm(n_obs)
+        self.steps, self.iteration, self.wall_s = 0, 0, 0.0
+        self.rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(2)[1])
+
+    # checkpointing -----------------------------------------------------------------------------
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.run_dir / "checkpoint.pt"
+
+    def save_checkpoint(self) -> None:
+        t = self.torch
+        state = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "log_std": self.log_std.data,
+                 "opt": self.opt.state_dict(), "norm": (self.norm.mean, self.norm.var, self.norm.count),
+                 "steps": self.steps, "iteration": self.iteration, "wall_s": self.wall_s,
+                 "rng": self.rng.bit_generator.state, "torch_rng": t.get_rng_state()}
+        tmp = self.checkpoint_path.with_suffix(".tmp")
+        t.save(state, tmp)
+        tmp.replace(self.checkpoint_path)
+        self.export().save(self.run_dir / "policy.npz")
+
+    def load_checkpoint(self) -> None:
+        s = self.torch.load(self.checkpoint_path, weights_only=False)
+        self.actor.load_state_dict(s["actor"])
+        self.critic.load_state_dict(s["critic"])
+        self.log_std.data.copy_(s["log_std"])
+        self.opt.load_state_dict(s["opt"])
+        self.norm.mean, self.norm.var, self.norm.count = s["norm"]
+        self.steps, self.iteration, self.wall_s = s["steps"], s["iteration"], s["wall_s"]
+        self.rng.bit_generator.state = s["rng"]
+        self.torch.set_rng_state(s["torch_rng"])
+
+    def export(self) -> NumpyPolicy:
+        lins = [m for m in self.actor if isinstance(m, self.torch.nn.Linear)]
+        meta = {"trained_on": self.cfg.clips, "seed": self.cfg.seed, "samples": self.steps,
+                "wall_s": round(self.wall_s, 1), "iteration": self.iteration, "hidden": list(self.cfg.hidden),
+                "git": _git_hash(), "max_correction_rad": self.cfg.env.sim.max_correction_rad}
+        return NumpyPolicy(self.norm.mean.copy(), self.norm.std.copy(),
+                           tuple(m.weight.detach().numpy().T.astype(np.float64) for m in lins),
+                           tuple(m.bias.detach().numpy().astype(np.float64) for m in lins), meta)
+
+    def write_run_info(self) -> None:
+        import mujoco
+        import torch
+
+        info = {"config": _to_dict(self.cfg), "git": _git_hash(), "python": platform.python_version(),
+                "versions": {"torch": torch.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}}
+        (self.run_dir / "run.json").write_text(json.dumps(info, indent=1))
+
+    # the loop ------------------------------------------------------------------------------------
+    def train(self, *, resume: bool = False) -> NumpyPolicy:
+        torch, cfg = self.torch, self.cfg
+        if resume and self.checkpoint_path.is_file():
+            self.load_checkpoint()
+        else:
+            self.write_run_info()
+        seed_seq = np.random.SeedSequence([cfg.seed, self.iteration])
+        envs = VecEnv(cfg, seed_seq)
+        metrics_path = self.run_dir / "metrics.csv"
+        new_file = not metrics_path.is_file() or not resume
+        mfile = open(metrics_path, "w" if new_file else "a", newline="")
+        writer = csv.writer(mfile)
+        if new_file:
+            writer.writerow(["steps", "iteration", "wall_s", "steps_per_s", "charts/episode_return",
+                             "charts/episode_length_s", "charts/episode_cycles", "losses/policy", "losses/value",
+                             "losses/approx_kl", "losses/clipfrac", "log_std", "collect_s", "update_s"])
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.total_steps, initial=self.steps, unit="step", dynamic_ncols=True)
+        n, T = envs.n, cfg.rollout_steps
+        ep_return = np.zeros(n)
+        recent_returns, recent_len, recent_cycles = [], [], []
+        last_ckpt = time.perf_counter()
+        try:
+            while self.steps < cfg.total_steps:
+                t_iter = time.perf_counter()
+                frac = self.steps / cfg.total_steps
+                self.log_std.data.fill_(cfg.log_std_init + frac * (cfg.log_std_final - cfg.log_std_init))
+                obs_b = np.zeros((T, n, envs.obs.shape[1]))
+                act_b = np.zeros((T, n, 23))
+                logp_b, rew_b, done_b, val_b = (np.zeros((T, n)) for _ in range(4))
+                std = float(np.exp(self.log_std.item() if self.log_std.numel() == 1 else self.log_std[0].item()))
+                for t in range(T):
+                    obs = envs.obs
+                    self.norm.update(obs)
+                    x = torch.as_tensor(np.clip((obs - self.norm.mean) / self.norm.std, -10, 10), dtype=torch.float32)
+                    with torch.no_grad():
+                        mu = self.actor(x).numpy()
+                        v = self.critic(x).numpy()[:, 0]
+                    a = mu + std * self.rng.standard_normal(mu.shape)
+                    logp = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
+                    o2, r, term, trunc, final, infos = envs.step(a)
+                    if trunc.any():  # bootstrap truncated episodes with the value of their last state
+                        xf = torch.as_tensor(np.clip((final[trunc] - self.norm.mean) / self.norm.std, -10, 10),
+                                             dtype=torch.float32)
+                        with torch.no_grad():
+                            r = r.copy()
+                            r[trunc] += cfg.gamma * self.critic(xf).numpy()[:, 0]
+                    obs_b[t], act_b[t], logp_b[t], rew_b[t], val_b[t] = x.numpy(), a, logp, r, v
+                    done_b[t] = term | trunc
+                    ep_return += r
+                    for i in np.flatnonzero(term | trunc):
+                        recent_returns.append(ep_return[i])
+                        ep_return[i] = 0.0
+                    for length, cyc in infos:
+                        recent_len.append(length)
+                        recent_cycles.append(cyc)
+                t_collect = time.perf_counter() - t_iter
+                # GAE
+                with torch.no_grad():
+                    xl = torch.as_tensor(np.clip((envs.obs - self.norm.mean) / self.norm.std, -10, 10),
+                                         dtype=torch.float32)
+                    last_v = self.critic(xl).numpy()[:, 0]
+                adv = np.zeros((T, n))
+                gae = np.zeros(n)
+                for t in reversed(range(T)):
+                    nv = last_v if t == T - 1 else val_b[t + 1]
+                    nonterm = 1.0 - done_b[t]
+                    delta = rew_b[t] + cfg.gamma * nv * nonterm - val_b[t]
+                    gae = delta + cfg.gamma * cfg.gae_lambda * nonterm * gae
+                    adv[t] = gae
+                ret = adv + val_b
+                # PPO update
+                t_up = time.perf_counter()
+                B = T * n
+                X = torch.as_tensor(obs_b.reshape(B, -1), dtype=torch.float32)
+                A = torch.as_tensor(act_b.reshape(B, -1), dtype=torch.float32)
+                LP = torch.as_tensor(logp_b.reshape(B), dtype=torch.float32)
+                ADV = torch.as_tensor(adv.reshape(B), dtype=torch.float32)
+                RET = torch.as_tensor(ret.reshape(B), dtype=torch.float32)
+                kls, clipfracs, pls, vls = [], [], [], []
+                for _ in range(cfg.epochs):
+                    perm = torch.as_tensor(self.rng.permutation(B))
+                    for s in range(0, B, cfg.minibatch):
+                        idx = perm[s:s + cfg.minibatch]
+                        mu = self.actor(X[idx])
+                        # log std is annealed on a schedule, not learned: it enters as a constant.
+                        newlp = -0.5 * (((A[idx] - mu) / std) ** 2).sum(1)
+                        ratio = torch.exp(newlp - LP[idx])
+                        adv_mb = ADV[idx]
+                        adv_mb = (adv_mb - adv_mb.mean()) / (adv_mb.std() + 1e-8)
+                        pl = -torch.min(ratio * adv_mb, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv_mb).mean()
+                        vl = 0.5 * ((self.critic(X[idx])[:, 0] - RET[idx]) ** 2).mean()
+                        loss = pl + cfg.value_coef * vl
+                        self.opt.zero_grad()
+                        loss.backward()
+                        torch.nn.utils.clip_grad_norm_([*self.actor.parameters(), *self.critic.parameters()],
+                                                       cfg.max_grad_norm)
+                        self.opt.step()
+                        with torch.no_grad():
+                            lr_ = newlp - LP[idx]
+                            kls.append(float(((torch.exp(lr_) - 1) - lr_).mean()))
+                            clipfracs.append(float(((ratio - 1).abs() > cfg.clip).float().mean()))
+                            pls.append(float(pl))
+                            vls.append(float(vl))
+                t_update = time.perf_counter() - t_up
+                dt_iter = time.perf_counter() - t_iter
+                self.wall_s += dt_iter
+                self.steps += B
+                self.iteration += 1
+                mean_ret = float(np.mean(recent_returns[-100:])) if recent_returns else float("nan")
+                mean_len = float(np.mean(recent_len[-100:])) if recent_len else float("nan")
+                mean_cyc = float(np.mean(recent_cycles[-100:])) if recent_cycles else float("nan")
+                writer.writerow([self.steps, self.iteration, round(self.wall_s, 2), round(B / dt_iter, 1),
+                                 round(mean_ret, 4), round(mean_len, 3), round(mean_cyc, 3), round(np.mean(pls), 5),
+                                 round(np.mean(vls), 5), round(np.mean(kls), 6), round(np.mean(clipfracs), 4),
+                                 round(float(np.log(std)), 4), round(t_collect, 3), round(t_update, 3)])
+                mfile.flush()
+                if bar is not None:
+                    bar.update(B)
+                    bar.set_postfix(ret=f"{mean_ret:.2f}", len_s=f"{mean_len:.2f}", cyc=f"{mean_cyc:.1f}",
+                                    sps=f"{B / dt_iter:.0f}")
+                if time.perf_counter() - last_ckpt > cfg.checkpoint_every_s:
+                    self.save_checkpoint()
+                    last_ckpt = time.perf_counter()
+        finally:
+            envs.close()
+            mfile.close()
+            if bar is not None:
+                bar.close()
+        self.save_checkpoint()
+        return self.export()

@@ -1,0 +1,1 @@
+"""Forward simulation: SPD tracking of the reference curves plus a policy correction."""

@@ -1,0 +1,287 @@
+"""The forward simulator.
+
+At every physics step each actuated joint is driven by SPD (stable PD, Tan, Liu & Turk 2011)
+toward target = reference curve at the current phase + the policy's correction. The correction
+is recomputed at the control rate (``control_substeps`` physics steps) from the pose and the
+phase. MuJoCo's position servos with implicit damping give SPD exactly up to O(dt^2): the servo
+damping is kd + kp dt (the position error is taken at the predicted position q + dt qdot) and
+``implicitfast`` integrates it implicitly (see ``skeleton.build_mjcf``, tested in
+``tests/sim/test_spd.py``).
+
+Runs end on success (N gait cycles), on a fall (pelvis too low or a non-foot segment touching
+the ground), on a leg collision, or on divergence (NaN or exploding velocities): a result, never
+an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.curves.curveset import CurveSet
+from gaitpredict.model import skeleton
+from gaitpredict.sim import reference
+
+_SENS_GRF = {"r": 0, "l": 4}  # found, fx, fy, fz per foot: net force of the foot on the floor (world)
+_SENS_FALL = slice(8, 14)
+_SENS_LEGS = 14
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation settings."""
+
+    model: skeleton.ModelConfig = field(default_factory=skeleton.ModelConfig)
+    #: Physics steps per policy call: 16 x 2 ms = 31.25 Hz control (the paper's policy ~30 Hz).
+    control_substeps: int = 16
+    #: Largest policy correction added to a joint target (rad).
+    max_correction_rad: float = 0.5
+    #: A foot is in contact when its vertical ground force exceeds this (N, ~3 % of body weight).
+    contact_threshold_n: float = 20.0
+    #: A heel strike needs the foot off the ground at least this long before (s).
+    min_swing_s: float = 0.15
+    #: Fall when the pelvis drops below this height (m).
+    min_pelvis_height_m: float = 0.55
+    #: Divergence when any joint speed exceeds this (rad/s or m/s).
+    max_speed: float = 100.0
+    #: Give up when no right heel strike happens for this many reference stride times.
+    max_stall_strides: float = 2.0
+
+
+@dataclass
+class Rollout:
+    """What one simulation produced. Times in s, angles in rad, forces in N."""
+
+    start_phase: float
+    period_s: float
+    dt_s: float
+    cycles_completed: int
+    failure: str  # "" on success, else "fall", "leg_collision", "diverged", "stalled"
+    failure_time_s: float
+    heel_strikes_s: dict[str, list[float]]
+    qpos: np.ndarray  # (nstep x nq) at every physics step
+    grf_vertical_n: np.ndarray  # (nstep x 2): right, left
+    torque_abs_sum_nm_s: float  # integral over time of the summed absolute joint torques
+    steps: int
+
+    @property
+    def success(self) -> bool:
+        return self.failure == ""
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return (np.arange(self.steps) + 1) * self.dt_s
+
+    def cycle_bounds(self) -> list[tuple[int, int]]:
+        """Physics-step index ranges of completed gait cycles (right heel strike to the next)."""
+        hs = [0.0] + self.heel_strikes_s["r"] if self.start_phase % 1.0 < 1e-9 else self.heel_strikes_s["r"]
+        idx = [int(round(t / self.dt_s)) - 1 for t in hs]
+        idx = [max(i, 0) for i in idx]
+        return [(a, b) for a, b in zip(idx[:-1], idx[1:]) if b > a]
+
+    def coordinates(self) -> np.ndarray:
+        """Model coordinates (nstep x 29)."""
+        return skeleton.coordinates_from_qpos(self.qpos)
+
+    def peak_knee_flexion_deg(self, side: str = "r") -> np.ndarray:
+        """Peak knee flexion (deg, positive in flexion) of each completed gait cycle."""
+        j = 7 + C.ACTUATED.index(f"knee_angle_{side}")
+        return np.array([float(np.degrees(-self.qpos[a:b + 1, j].min())) for a, b in self.cycle_bounds()])
+
+    def summary(self) -> dict:
+        knee = self.peak_knee_flexion_deg("r")
+        return {
+            "cycles_completed": self.cycles_completed,
+            "success": self.success,
+            "failure": self.failure or None,
+            "failure_time_s": round(self.failure_time_s, 4) if self.failure else None,
+            "simulated_s": round(self.steps * self.dt_s, 4),
+            "right_heel_strikes": len(self.heel_strikes_s["r"]),
+            "left_heel_strikes": len(self.heel_strikes_s["l"]),
+            "peak_knee_flexion_r_deg": [round(float(k), 2) for k in knee],
+            "torque_abs_sum_nm_s": round(self.torque_abs_sum_nm_s, 2),
+        }
+
+
+def heading_frame_quat(qpos_quat: np.ndarray) -> np.ndarray:
+    """Rotation (3x3) from world to the pelvis heading frame (yaw about +y only)."""
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, qpos_quat)
+    fwd = R.reshape(3, 3)[:, 0]
+    yaw = math.atan2(-fwd[2], fwd[0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    # world -> heading: rotate by -yaw about y
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+
+
+class Simulator:
+    """One skeleton, one MjData; simulates gait from a CurveSet with an optional policy.
+
+    ``policy(obs) -> correction`` maps an observation (``obs_size``,) to a correction (23,) in
+    [-1, 1], scaled by ``max_correction_rad``.
+    """
+
+    def __init__(self, cfg: SimConfig = SimConfig()):
+        self.cfg = cfg
+        self.model = skeleton.load_model(cfg.model)
+        self.data = mujoco.MjData(self.model)
+        self.dt = self.model.opt.timestep
+        self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2
+
+    # -- reference and state ------------------------------------------------------------------
+    def reset(self, curves: CurveSet, phase: float) -> None:
+        """Put the skeleton in the reference state at ``phase``."""
+        qpos, qvel = reference.reference_qpos_qvel(self.model, curves, np.array([phase]))
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = qpos[0]
+        self.data.qvel[:] = qvel[0]
+        mujoco.mj_forward(self.model, self.data)
+
+    def observation(self, ref_q: np.ndarray, phase: float, out: np.ndarray | None = None) -> np.ndarray:
+        """Observation: joint angles, speeds, error to the reference targets, pelvis height,
+        gravity direction / linear / angular velocity in the heading frame, phase (sin, cos)."""
+        d = self.data
+        o = np.empty(self.obs_size) if out is None else out
+        q = d.qpos[7:]
+        o[0:23] = q
+        o[23:46] = d.qvel[6:] * 0.1
+        o[46:69] = ref_q - q
+        o[69] = d.qpos[1]
+        H = heading_frame_quat(d.qpos[3:7])
+        R = d.xmat[1].reshape(3, 3)
+        o[70:73] = H @ R[:, 1]  # pelvis up-axis in the heading frame (tilt and list)
+        o[73:76] = H @ d.qvel[0:3]
+        o[76:79] = 0.2 * (R @ d.qvel[3:6])  # angular velocity, world frame (free joint qvel is local)
+        o[79] = math.sin(2 * math.pi * phase)
+        o[80] = math.cos(2 * math.pi * phase)
+        return o
+
+    # -- the run ------------------------------------------------------------------------------
+    def start(self, curves: CurveSet, *, start_phase: float = 0.0, max_seconds: float) -> None:
+        """Begin a run: reference state at ``start_phase``, targets for ``max_seconds`` precomputed."""
+        sub = self.cfg.control_substeps
+        nstep = int(math.ceil(max_seconds / self.dt))
+        nstep = (nstep + sub - 1) // sub * sub
+        self.curves = curves
+        self.start_phase = start_phase
+        self.phases = start_phase + (np.arange(nstep + 1) * self.dt) / curves.stride_time_s
+        self.targets = reference.joint_targets(curves, self.phases)  # target at the start of every step
+        self.reset(curves, start_phase)
+        self.qpos_log = np.empty((nstep, self.model.nq))
+        self.sens_log = np.empty((nstep, self.model.nsensordata))
+        self.torque = 0.0
+        self.tracker = GaitEvents(self.cfg, self.dt, start_phase)
+        self.steps = 0
+        self.failure, self.failure_time = "", 0.0
+
+    @property
+    def phase(self) -> float:
+        """Current unwrapped gait phase."""
+        return float(self.phases[self.steps])
+
+    @property
+    def exhausted(self) -> bool:
+        return self.steps >= self.qpos_log.shape[0]
+
+    def observe(self, out: np.ndarray | None = None) -> np.ndarray:
+        return self.observation(self.targets[self.steps], self.phase % 1.0, out)
+
+    def advance(self, correction: np.ndarray) -> str:
+        """Run one control interval with a joint-target ``correction`` (23,) in rad; returns the
+        failure cause ("" while walking)."""
+        m, d = self.model, self.data
+        i0, sub = self.steps, self.cfg.control_substeps
+        targets, qpos, sens, ctrl = self.targets, self.qpos_log, self.sens_log, d.ctrl
+        for i in range(i0, i0 + sub):
+            ctrl[:] = targets[i] + correction
+            mujoco.mj_step(m, d)
+            qpos[i] = d.qpos
+            sens[i] = d.sensordata
+        self.steps = i0 + sub
+        self.last_torque_sum = float(np.abs(d.actuator_force).sum())
+        self.torque += self.last_torque_sum * sub * self.dt
+        failure, t = self.tracker.update(sens[i0:self.steps], i0, d, qpos[self.steps - 1])
+        if not failure and self.tracker.stalled(self.steps * self.dt, self.curves.stride_time_s):
+            failure, t = "stalled", self.steps * self.dt
+        self.failure, self.failure_time = failure, t
+        return failure
+
+    def rollout(self) -> Rollout:
+        """The artefact of the run so far."""
+        n = self.steps
+        return Rollout(start_phase=self.start_phase, period_s=self.curves.stride_time_s, dt_s=self.dt,
+                       cycles_completed=self.tracker.cycles_completed, failure=self.failure,
+                       failure_time_s=self.failure_time, heel_strikes_s=self.tracker.heel_strikes_s,
+                       qpos=self.qpos_log[:n].copy(),
+                       grf_vertical_n=-self.sens_log[:n, [_SENS_GRF["r"] + 2, _SENS_GRF["l"] + 2]],
+                       torque_abs_sum_nm_s=self.torque, steps=n)
+
+    def run(self, curves: CurveSet, *, start_phase: float = 0.0, cycles: int = 15, policy=None,
+            max_seconds: float | None = None) -> Rollout:
+        """Simulate ``cycles`` gait cycles (or until failure) starting at ``start_phase``.
+
+        ``policy(obs) -> action`` in [-1, 1]^23, scaled by ``max_correction_rad``; None: open loop.
+        """
+        horizon = max_seconds if max_seconds is not None else (
+            (cycles + 1 - start_phase % 1.0) * curves.stride_time_s + 0.5)
+        self.start(curves, start_phase=start_phase, max_seconds=horizon)
+        correction = np.zeros(23)
+        obs = np.empty(self.obs_size)
+        scale = self.cfg.max_correction_rad
+        while not self.exhausted:
+            if policy is not None:
+                correction = scale * np.clip(policy(self.observe(obs)), -1.0, 1.0)
+            if self.advance(correction) or self.tracker.cycles_completed >= cycles:
+                break
+        return self.rollout()
+
+
+class GaitEvents:
+    """Heel strikes, cycle count, falls, leg collisions and divergence from per-step sensor rows."""
+
+    def __init__(self, cfg: SimConfig, dt: float, start_phase: float):
+        self.cfg, self.dt = cfg, dt
+        self.heel_strikes_s: dict[str, list[float]] = {"r": [], "l": []}
+        self.in_contact = {"r": True, "l": True}
+        self.last_off_s = {"r": -1.0, "l": -1.0}
+        # A run starting at phase 0 begins at a right heel strike: that is cycle 1's start.
+        self.started = start_phase % 1.0 < 1e-9
+
+    @property
+    def cycles_completed(self) -> int:
+        n = len(self.heel_strikes_s["r"])
+        return n if self.started else max(n - 1, 0)
+
+    def stalled(self, now_s: float, period: float) -> bool:
+        last = self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
+        return now_s - last > self.cfg.max_stall_strides * period + period
+
+    def update(self, rows: np.ndarray, first_step: int, data: mujoco.MjData, last_qpos: np.ndarray):
+        """Process the sensor rows of one control interval; returns (failure, time) or ("", 0)."""
+        cfg = self.cfg
+        t = (first_step + 1 + np.arange(rows.shape[0])) * self.dt
+        if not np.all(np.isfinite(last_qpos)) or np.max(np.abs(data.qvel)) > cfg.max_speed:
+            return "diverged", float(t[-1])
+        bad = np.flatnonzero(rows[:, _SENS_FALL].max(axis=1) > 0)
+        legs = np.flatnonzero(rows[:, _SENS_LEGS] > 0)
+        for side, col in _SENS_GRF.items():
+            on = -rows[:, col + 2] > cfg.contact_threshold_n
+            for k in range(rows.shape[0]):
+                if on[k] and not self.in_contact[side]:
+                    if self.last_off_s[side] >= 0 and t[k] - self.last_off_s[side] >= cfg.min_swing_s:
+                        self.heel_strikes_s[side].append(float(t[k]))
+                    self.in_contact[side] = True
+                elif not on[k] and self.in_contact[side]:
+                    self.in_contact[side] = False
+                    self.last_off_s[side] = float(t[k])
+        if bad.size or legs.size:
+            kb = bad[0] if bad.size else rows.shape[0]
+            kl = legs[0] if legs.size else rows.shape[0]
+            return ("fall", float(t[kb])) if kb <= kl else ("leg_collision", float(t[kl]))
+        if last_qpos[1] < cfg.min_pelvis_height_m:
+            return "fall", float(t[-1])
+        return "", 0.0
