@@ -147,6 +147,10 @@ def build_library(cycles: list[GaitCycle], out_dir, cfg: FitConfig = FitConfig()
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if all(c.grf_vertical_bw.size for c in cycles):
+        # Measured right-foot vertical GRF (body weights) per cycle, for the report's GRF plot.
+        np.savez_compressed(out / "grf_vertical_bw.npz", grf=np.array([c.grf_vertical_bw for c in cycles]),
+                            trials=np.array([c.info.trial for c in cycles]))
     sets = []
     for c in cycles:
         s = fit_cycle(c, cfg)

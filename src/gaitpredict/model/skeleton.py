@@ -142,6 +142,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
             + _capsule(f"thigh_{side}", [0, -0.10, 0], [knee[0], knee[1] + 0.05, knee[2]], 0.045, bit, aff)
             + f'<body name="tibia_{side}" pos="{_v(knee)}">{_inertial(B[f"tibia_{side}"])}{joints(f"tibia_{side}")}'
             + _capsule(f"shank_{side}", [0, -0.03, 0], [ankle[0], ankle[1] + 0.12, ankle[2]], 0.035, bit, aff)
+            + _capsule(f"ankle_{side}", [ankle[0], ankle[1] + 0.12, ankle[2]], ankle, 0.025, 0, 0)
             + f'<body name="talus_{side}" pos="{_v(ankle)}">{_inertial(B[f"talus_{side}"])}{joints(f"talus_{side}")}'
             + f'<body name="calcn_{side}" pos="{loc(f"calcn_{side}")}">{_inertial(B[f"calcn_{side}"])}{joints(f"calcn_{side}")}'
             + foot_geoms
@@ -203,6 +204,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
   <visual><quality shadowsize="0"/><global offwidth="1280" offheight="720"/></visual>
   <default><geom friction="{cfg.friction} 0.005 0.0001" solref="0.01 1"/><joint damping="0.5" armature="0.01"/></default>
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1=".6 .75 .9" rgb2=".95 .97 1" width="64" height="64"/>
     <texture name="grid" type="2d" builtin="checker" rgb1=".85 .87 .9" rgb2=".7 .72 .76" width="256" height="256"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
     <material name="body" rgba=".78 .62 .52 1"/>

@@ -44,10 +44,17 @@ class Features:
     com: np.ndarray  # (4,) COM height (m) and COM velocity in the heading frame (m/s)
 
 
+def _end_effector_ids(model: mujoco.MjModel) -> np.ndarray:
+    ids = getattr(model, "_gp_ee_ids", None)
+    if ids is None:
+        ids = np.array([model.body(n).id for n in END_EFFECTORS])
+    return ids
+
+
 def features(model: mujoco.MjModel, data: mujoco.MjData, heading: np.ndarray) -> Features:
     """Features of the current state; ``data`` must have kinematics and COM computed."""
-    pelvis = data.xpos[1]
-    ee = np.stack([heading @ (data.xpos[model.body(n).id] - pelvis) for n in END_EFFECTORS])
+    ids = _end_effector_ids(model)
+    ee = (data.xpos[ids] - data.xpos[1]) @ heading.T
     com = data.subtree_com[1]
     com_v = heading @ data.qvel[0:3]
     return Features(data.qpos[7:].copy(), data.qvel[6:].copy(), data.xmat[1].reshape(3, 3)[:, 1].copy(), ee,

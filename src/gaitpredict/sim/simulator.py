@@ -83,6 +83,28 @@ class Rollout:
         idx = [max(i, 0) for i in idx]
         return [(a, b) for a, b in zip(idx[:-1], idx[1:]) if b > a]
 
+    def save(self, path) -> None:
+        np.savez_compressed(path, __kind__=np.array("Rollout"), qpos=self.qpos, grf=self.grf_vertical_n,
+                            scalars=np.array([self.start_phase, self.period_s, self.dt_s, self.cycles_completed,
+                                              self.failure_time_s, self.torque_abs_sum_nm_s, self.steps]),
+                            failure=np.array(self.failure), heel_r=np.array(self.heel_strikes_s["r"]),
+                            heel_l=np.array(self.heel_strikes_s["l"]))
+
+    @staticmethod
+    def load(path) -> Rollout:
+        from gaitpredict.errors import GaitError
+
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if str(z["__kind__"]) != "Rollout":
+                    raise GaitError(f"{path}: expected a Rollout .npz")
+                sp, per, dt, cyc, ft, tq, n = z["scalars"]
+                return Rollout(float(sp), float(per), float(dt), int(cyc), str(z["failure"]), float(ft),
+                               {"r": z["heel_r"].tolist(), "l": z["heel_l"].tolist()}, z["qpos"], z["grf"],
+                               float(tq), int(n))
+        except (OSError, ValueError, KeyError) as exc:
+            raise GaitError(f"{path}: cannot read Rollout .npz ({exc})") from None
+
     def coordinates(self) -> np.ndarray:
         """Model coordinates (nstep x 29)."""
         return skeleton.coordinates_from_qpos(self.qpos)
@@ -169,7 +191,11 @@ class Simulator:
         self.curves = curves
         self.start_phase = start_phase
         self.phases = start_phase + (np.arange(nstep + 1) * self.dt) / curves.stride_time_s
-        self.targets = reference.joint_targets(curves, self.phases)  # target at the start of every step
+        # Target at the start of every step, filled in blocks as the run advances (runs that fall
+        # early never pay for the rest).
+        self.targets = np.empty((nstep + 1, 23))
+        self._targets_ready = 0
+        self._extend_targets(1)
         self.reset(curves, start_phase)
         self.qpos_log = np.empty((nstep, self.model.nq))
         self.sens_log = np.empty((nstep, self.model.nsensordata))
@@ -187,7 +213,19 @@ class Simulator:
     def exhausted(self) -> bool:
         return self.steps >= self.qpos_log.shape[0]
 
+    _TARGET_BLOCK = 512
+
+    def _extend_targets(self, upto: int) -> None:
+        """Make targets[0:upto] available."""
+        if upto <= self._targets_ready:
+            return
+        a = self._targets_ready
+        b = min(max(upto, a + self._TARGET_BLOCK), self.targets.shape[0])
+        self.targets[a:b] = reference.joint_targets(self.curves, self.phases[a:b])
+        self._targets_ready = b
+
     def observe(self, out: np.ndarray | None = None) -> np.ndarray:
+        self._extend_targets(self.steps + 1)
         return self.observation(self.targets[self.steps], self.phase % 1.0, out)
 
     def advance(self, correction: np.ndarray) -> str:
@@ -195,6 +233,7 @@ class Simulator:
         failure cause ("" while walking)."""
         m, d = self.model, self.data
         i0, sub = self.steps, self.cfg.control_substeps
+        self._extend_targets(i0 + sub)
         targets, qpos, sens, ctrl = self.targets, self.qpos_log, self.sens_log, d.ctrl
         for i in range(i0, i0 + sub):
             ctrl[:] = targets[i] + correction
@@ -270,14 +309,19 @@ class GaitEvents:
         legs = np.flatnonzero(rows[:, _SENS_LEGS] > 0)
         for side, col in _SENS_GRF.items():
             on = -rows[:, col + 2] > cfg.contact_threshold_n
-            for k in range(rows.shape[0]):
-                if on[k] and not self.in_contact[side]:
+            prev = self.in_contact[side]
+            if not on.any() and not prev:
+                continue
+            if on.all() and prev:
+                continue
+            states = np.concatenate([[prev], on])
+            for k in np.flatnonzero(states[1:] != states[:-1]):
+                if on[k]:
                     if self.last_off_s[side] >= 0 and t[k] - self.last_off_s[side] >= cfg.min_swing_s:
                         self.heel_strikes_s[side].append(float(t[k]))
-                    self.in_contact[side] = True
-                elif not on[k] and self.in_contact[side]:
-                    self.in_contact[side] = False
+                else:
                     self.last_off_s[side] = float(t[k])
+            self.in_contact[side] = bool(on[-1])
         if bad.size or legs.size:
             kb = bad[0] if bad.size else rows.shape[0]
             kl = legs[0] if legs.size else rows.shape[0]

@@ -1,0 +1,378 @@
+"""The ``gaitpredict`` command line. Errors print one line and exit non-zero."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict.errors import GaitError
+
+
+def _print_table(rows: list[dict]) -> None:
+    if not rows:
+        return
+    keys = list(rows[0])
+    widths = {k: max(len(k), *(len(str(r[k])) for r in rows)) for k in keys}
+    print("  ".join(k.ljust(widths[k]) for k in keys))
+    for r in rows:
+        print("  ".join(str(r[k]).ljust(widths[k]) for k in keys))
+
+
+# -- data -------------------------------------------------------------------------------------
+
+def cmd_data_list(args) -> int:
+    from gaitpredict.data import registry
+
+    for ds in registry.DATASETS.values():
+        print(f"{ds.name}  ({ds.licence})")
+        print(f"  cite: {ds.citation}")
+        for f in ds.files:
+            state = "cached" if registry.is_cached(ds.name, f.name) else "not cached"
+            print(f"  {f.name:32s} {state:11s} {registry.cached_path(ds.name, f.name)}")
+    return 0
+
+
+def cmd_data_fetch(args) -> int:
+    from gaitpredict.data import registry
+
+    for p in registry.fetch(args.name, base_url=args.base_url):
+        print(p)
+    return 0
+
+
+def cmd_data_import(args) -> int:
+    from gaitpredict.data import registry
+
+    for p in registry.import_local(args.name, Path(args.path)):
+        print(p)
+    return 0
+
+
+def _load_cycles(name: str):
+    """Gait cycles of a registered dataset name, or of a data file (.mot/.sto/.csv/.mat)."""
+    from gaitpredict.data import preprocess, readers, registry
+
+    if name in registry.DATASETS:
+        if name != "falisse2019":
+            raise GaitError(f"no cycle loader for dataset {name}")
+        return preprocess.falisse_cycles()
+    cycles = []
+    for clip in readers.read_any(Path(name)):
+        cycles.extend(preprocess.cycles_from_clip(clip))
+    return cycles
+
+
+def cmd_data_show(args) -> int:
+    from gaitpredict import coordinates as C
+
+    cycles = _load_cycles(args.name)
+    if args.trial is not None:
+        if not 1 <= args.trial <= len(cycles):
+            raise GaitError(f"--trial {args.trial}: expected 1..{len(cycles)}")
+        cycles = [cycles[args.trial - 1]]
+    j = C.index("knee_angle_r")
+    rows = [{"trial": c.info.trial, "stride_time_s": f"{c.stride_time_s:.3f}", "stride_m": f"{c.stride_length_m:.3f}",
+             "speed_m_s": f"{c.speed_m_s:.3f}", "peak_knee_flexion_r_deg": f"{np.degrees(-c.values[:, j].min()):.1f}",
+             "max_closure_gap_deg": f"{np.degrees(np.abs(c.closure_mismatch[[i for i, n in enumerate(C.COORDINATES) if n in C.ANGLES]]).max()):.2f}"}
+            for c in cycles]
+    _print_table(rows)
+    if args.plot:
+        from gaitpredict.report.plots import plot_cycles
+
+        print(f"plot: {plot_cycles(cycles, args.plot, title=f'{args.name}: {len(cycles)} gait cycles')}")
+    return 0
+
+
+# -- parser -----------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gaitpredict", description="Predictive gait simulation.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    data = sub.add_parser("data", help="datasets: list, fetch, import, show").add_subparsers(dest="data_cmd",
+                                                                                          required=True)
+    data.add_parser("list", help="registered datasets and their cache state").set_defaults(func=cmd_data_list)
+    f = data.add_parser("fetch", help="download a dataset into the cache")
+    f.add_argument("name")
+    f.add_argument("--base-url", default=None, help=argparse.SUPPRESS)
+    f.set_defaults(func=cmd_data_fetch)
+    i = data.add_parser("import", help="import a local copy of a dataset (a folder of its files)")
+    i.add_argument("name")
+    i.add_argument("path")
+    i.set_defaults(func=cmd_data_import)
+    s = data.add_parser("show", help="summary table and plot of a dataset's or a file's gait cycles")
+    s.add_argument("name", help="dataset name (falisse2019) or a .mot/.sto/.csv/.mat file")
+    s.add_argument("--trial", type=int, default=None, help="1-based cycle number")
+    s.add_argument("--plot", default=None, help="write a PNG of all cycles per coordinate (deg)")
+    s.set_defaults(func=cmd_data_show)
+
+    _add_stage_commands(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except GaitError as exc:
+        print(f"gaitpredict: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gaitpredict: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+# -- stages -----------------------------------------------------------------------------------
+
+def _policy_arg(spec: str | None):
+    from gaitpredict.predict.evaluate import load_policy
+
+    return None if spec in (None, "none") else load_policy(spec)
+
+
+def _library_cycle(k: int):
+    from gaitpredict.curves.curveset import default_library
+
+    lib = default_library()
+    if not 1 <= k <= len(lib):
+        raise GaitError(f"--cycle {k}: expected 1..{len(lib)}")
+    return lib[k - 1]
+
+
+def cmd_simulate(args) -> int:
+    from gaitpredict.sim.simulator import SimConfig, Simulator
+    from gaitpredict import config as config_util
+
+    cfg = config_util.override(SimConfig(), args.set)
+    curves = _library_cycle(args.cycle)
+    policy = _policy_arg(args.policy)
+    r = Simulator(cfg).run(curves, start_phase=args.phase, cycles=args.cycles, policy=policy)
+    summary = {"cycle": curves.name, "policy": args.policy or "none"} | r.summary()
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        for k, v in summary.items():
+            print(f"{k:26s} {v}")
+    if args.video:
+        from gaitpredict.report.video import render_rollouts
+
+        print(f"video: {render_rollouts([(r, curves.name)], args.video, model_cfg=cfg.model)}")
+    return 0
+
+
+def cmd_train(args) -> int:
+    from gaitpredict import config as config_util
+    from gaitpredict.policy.ppo import PPOConfig, Trainer
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        info = run_dir / "run.json"
+        if not info.is_file():
+            raise GaitError(f"{run_dir}: not a training run (no run.json)")
+        cfg = config_util.from_dict(PPOConfig, json.loads(info.read_text())["config"])
+    else:
+        cfg = PPOConfig(clips=args.clips, seed=args.seed)
+        if args.steps:
+            cfg = config_util.override(cfg, [f"total_steps={args.steps}"])
+        cfg = config_util.override(cfg, args.set)
+        run_dir = Path(args.run_dir or f"runs/train-{cfg.clips}-seed{cfg.seed}")
+        if (run_dir / "checkpoint.pt").exists():
+            raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir} or another --run-dir")
+    if args.resume and args.steps:
+        cfg = config_util.override(cfg, [f"total_steps={args.steps}"])
+    print(f"run directory: {run_dir}")
+    Trainer(cfg, run_dir).train(resume=bool(args.resume))
+    print(f"policy: {run_dir / 'policy.npz'}")
+    return 0
+
+
+def cmd_evaluate_policy(args) -> int:
+    from gaitpredict.policy.evaluation import evaluate_policy
+
+    table = evaluate_policy(_policy_arg(args.policy), cycles=args.cycles)
+    if args.json:
+        print(json.dumps(table, indent=1))
+    else:
+        _print_table([{k: v for k, v in row.items() if k != "failure_time_s"} for row in table["rows"]])
+        print(f"training cycles walked {args.cycles} cycles: {table['train_success']}/{table['train_total']}; "
+              f"held out: {table['heldout_success']}/{table['heldout_total']}")
+    return 0
+
+
+def _executor(args):
+    from gaitpredict.parallel.executors import make_executor
+
+    return make_executor(args.executor, workers=args.workers, address=args.address)
+
+
+def cmd_predict(args) -> int:
+    from gaitpredict import config as config_util
+    from gaitpredict.predict import run as R
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        cfg = R.load_config(run_dir)
+    else:
+        cfg = R.PredictConfig()
+        if args.full:
+            cfg = config_util.override(cfg, [f"{k}={v}" for k, v in R.FULL.items()])
+        cfg = config_util.override(cfg, args.set)
+        run_dir = Path(args.run_dir or time.strftime("runs/predict-%Y%m%d-%H%M%S"))
+        if (run_dir / "state.pkl").exists():
+            raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir}")
+    args.executor = args.executor or cfg.executor
+    run = R.PredictionRun(cfg, run_dir)
+    print(f"run directory: {run_dir}  ({run.space.size} parameters, executor {args.executor})")
+    ex = _executor(args)
+    try:
+        st = run.search(ex, resume=bool(args.resume))
+        pred = run.finish(st)
+        if not args.no_robustness:
+            from gaitpredict.predict.robustness import robustness
+
+            rb = robustness(run_dir, ex, n=args.robustness_n, jitter=cfg.robust_jitter)
+            print(f"robustness: {rb['walked_15_cycles']}/{rb['n']} walked 15 cycles, knee constraint held in "
+                  f"{rb['knee_constraint_held']}")
+    finally:
+        ex.close()
+    print(f"best objective {pred['objective']:.4f} (re-simulated: {pred['objective_reevaluated']:.4f}); "
+          f"cycles walked {pred['cycles_completed']}; right-knee peak (last 10 cycles) "
+          f"{pred['knee_peak_last10_deg'] if pred['knee_peak_last10_deg'] is not None else float('nan'):.1f} deg "
+          f"(target {pred['knee_target_deg']:.0f})")
+    if not args.no_report:
+        from gaitpredict.report.html import write_report
+
+        print(f"report: {write_report(run_dir)}")
+    print(f"results: {run_dir}")
+    return 0
+
+
+def cmd_robustness(args) -> int:
+    from gaitpredict.predict.robustness import robustness
+
+    ex = _executor(args)
+    try:
+        rb = robustness(Path(args.run), ex, n=args.n, jitter=args.jitter, seed=args.seed)
+    finally:
+        ex.close()
+    print(f"{rb['walked_15_cycles']}/{rb['n']} walked 15 cycles; knee constraint held in "
+          f"{rb['knee_constraint_held']} of them (target {rb['knee_target_deg']:.0f} deg)")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from gaitpredict.report.html import write_report
+
+    print(write_report(Path(args.run), video=not args.no_video))
+    return 0
+
+
+def cmd_curves_fit(args) -> int:
+    from gaitpredict.curves.report import fit_report
+
+    summary = fit_report(_load_cycles(args.name), Path(args.report), ks=tuple(args.k_sweep))
+    _print_table(summary["table"])
+    print(f"report: {args.report}")
+    return 0
+
+
+def cmd_curves_build_library(args) -> int:
+    from gaitpredict.curves.curveset import LIBRARY_DIR
+    from gaitpredict.curves.fit import build_library, max_abs_error
+
+    out = Path(args.out) if args.out else LIBRARY_DIR
+    build_library(_load_cycles("falisse2019"), out, progress=lambda c, s: print(
+        f"{c.info.trial}: worst error {np.degrees(max_abs_error(s, c)).max():.3f} deg", flush=True))
+    print(f"library: {out}")
+    return 0
+
+
+def cmd_curves_presets(args) -> int:
+    from gaitpredict.curves.modification import PRESETS
+
+    for name, make in PRESETS.items():
+        space = make()
+        print(f"{name}: {space.size} parameters ({', '.join(c.name for c in space.coordinates)}); "
+              f"with phase shifts: {make(phase_shift=True).size}")
+    return 0
+
+
+def _add_executor_args(p) -> None:
+    p.add_argument("--executor", choices=("serial", "pool", "ray"), default=None)
+    p.add_argument("--workers", type=int, default=0, help="pool/ray workers (0: all cores)")
+    p.add_argument("--address", default="", help="Ray cluster address ('' starts a local instance)")
+
+
+def _add_stage_commands(sub) -> None:
+    s = sub.add_parser("simulate", help="simulate a built-in C0 cycle, open loop or with a policy")
+    s.add_argument("--cycle", type=int, default=1, help="1-based C0 cycle (1..11)")
+    s.add_argument("--cycles", type=int, default=15)
+    s.add_argument("--phase", type=float, default=0.0, help="start phase in [0, 1)")
+    s.add_argument("--policy", default=None, help="'shipped' or a policy .npz (default: open loop)")
+    s.add_argument("--json", action="store_true")
+    s.add_argument("--video", default=None, help="render an mp4 offscreen")
+    s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="edit SimConfig")
+    s.set_defaults(func=cmd_simulate)
+
+    t = sub.add_parser("train", help="PPO training of the correction policy")
+    t.add_argument("--clips", default="1-8", help="1-based C0 cycles, e.g. 1-8 or 3")
+    t.add_argument("--steps", type=int, default=0, help="total policy steps")
+    t.add_argument("--seed", type=int, default=1)
+    t.add_argument("--resume", default=None, metavar="RUN")
+    t.add_argument("--run-dir", default=None)
+    t.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="edit PPOConfig")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("evaluate-policy", help="walk test of a policy on all 11 C0 cycles")
+    e.add_argument("policy", help="'shipped' or a policy .npz")
+    e.add_argument("--cycles", type=int, default=15)
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_evaluate_policy)
+
+    p = sub.add_parser("predict", help="stiff-knee prediction (CMA-ES over the reference curves)")
+    p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
+    p.add_argument("--resume", default=None, metavar="RUN")
+    p.add_argument("--run-dir", default=None)
+    p.add_argument("--robustness-n", type=int, default=100)
+    p.add_argument("--no-robustness", action="store_true")
+    p.add_argument("--no-report", action="store_true")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="edit PredictConfig, e.g. --set robust_phases=3 --set scenario.reference=C0-2")
+    _add_executor_args(p)
+    p.set_defaults(func=cmd_predict)
+
+    r = sub.add_parser("robustness", help="re-simulate a prediction from jittered start phases")
+    r.add_argument("run")
+    r.add_argument("--n", type=int, default=100)
+    r.add_argument("--jitter", type=float, default=0.02)
+    r.add_argument("--seed", type=int, default=1)
+    _add_executor_args(r)
+    r.set_defaults(func=cmd_robustness, executor="pool")
+
+    rp = sub.add_parser("report", help="HTML report of a prediction run")
+    rp.add_argument("run")
+    rp.add_argument("--no-video", action="store_true")
+    rp.set_defaults(func=cmd_report)
+
+    c = sub.add_parser("curves", help="NURBS curves: fit report, built-in library, presets").add_subparsers(
+        dest="curves_cmd", required=True)
+    cf = c.add_parser("fit", help="fit every cycle and coordinate; write a report")
+    cf.add_argument("name", help="dataset name (falisse2019) or a data file")
+    cf.add_argument("--report", required=True, metavar="DIR")
+    cf.add_argument("--k-sweep", type=int, nargs="*", default=[4, 6, 8, 12, 16, 24])
+    cf.set_defaults(func=cmd_curves_fit)
+    cb = c.add_parser("build-library", help="regenerate the built-in reference library (needs falisse2019)")
+    cb.add_argument("--out", default=None)
+    cb.set_defaults(func=cmd_curves_build_library)
+    c.add_parser("presets", help="modification-space presets and their parameter counts").set_defaults(
+        func=cmd_curves_presets)

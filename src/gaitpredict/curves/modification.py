@@ -1,0 +1,118 @@
+"""The modification space: which control points the prediction may move, and how far.
+
+A ``ModificationSpace`` selects coordinates by name; each selected coordinate contributes its K
+control-point value offsets (and, optionally, one phase shift of the whole curve) to the
+optimisation vector. Bounds are in physical units (deg for angles, m for translations). Any
+vector maps to a CurveSet whose curves are still periodic C2 NURBS (only control values and
+positions move).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.curves.curveset import CurveSet
+from gaitpredict.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class CoordinateBounds:
+    """Offset range of one coordinate's control values: deg for angles, m for translations."""
+
+    name: str
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class ModificationSpace:
+    """Selected coordinates with bounds; ``phase_shift`` adds one shift (fraction of cycle) each."""
+
+    coordinates: tuple[CoordinateBounds, ...]
+    n_control: int = 8
+    phase_shift: bool = False
+    max_phase_shift: float = 0.05
+
+    def __post_init__(self):
+        seen = set()
+        for c in self.coordinates:
+            if c.name not in C.COORDINATES:
+                raise ConfigError(f"modification space: unknown coordinate {c.name!r}")
+            if c.name in seen:
+                raise ConfigError(f"modification space: {c.name} listed twice")
+            if not c.low < c.high:
+                raise ConfigError(f"modification space: {c.name} bounds must satisfy low < high")
+            seen.add(c.name)
+
+    @property
+    def size(self) -> int:
+        return len(self.coordinates) * (self.n_control + (1 if self.phase_shift else 0))
+
+    def _scale(self, name: str) -> float:
+        return 1.0 if name in C.TRANSLATIONS else np.pi / 180.0
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of the vector, physical units (deg, m, fraction of cycle)."""
+        lo, hi = [], []
+        for c in self.coordinates:
+            lo += [c.low] * self.n_control
+            hi += [c.high] * self.n_control
+            if self.phase_shift:
+                lo.append(-self.max_phase_shift)
+                hi.append(self.max_phase_shift)
+        return np.array(lo), np.array(hi)
+
+    def labels(self) -> list[str]:
+        out = []
+        for c in self.coordinates:
+            out += [f"{c.name}[{k}]" for k in range(self.n_control)]
+            if self.phase_shift:
+                out.append(f"{c.name}:shift")
+        return out
+
+    def apply(self, curves: CurveSet, vector: np.ndarray, *, name: str | None = None) -> CurveSet:
+        """The modified CurveSet for a vector in physical units."""
+        vector = np.asarray(vector, dtype=float)
+        if vector.shape != (self.size,):
+            raise ConfigError(f"modification vector: expected {self.size} values, found {vector.shape}")
+        if curves.n_control != self.n_control:
+            raise ConfigError(f"modification space has K={self.n_control}, curves have K={curves.n_control}")
+        values = curves.values.copy()
+        positions = curves.positions.copy()
+        k = 0
+        for c in self.coordinates:
+            j = curves.coordinate_names.index(c.name)
+            values[j] += self._scale(c.name) * vector[k:k + self.n_control]
+            k += self.n_control
+            if self.phase_shift:
+                positions[j] = positions[j] + vector[k]
+                k += 1
+        return CurveSet(name or f"{curves.name}+mod", curves.coordinate_names, positions, values, curves.weights,
+                        curves.stride_time_s, curves.stride_length_m)
+
+
+def stiff_knee(n_control: int = 8, *, phase_shift: bool = False) -> ModificationSpace:
+    """The paper's stiff-knee selection: pelvic obliquity, pelvis height, lumbar bending, hip
+    abduction both sides, right knee flexion. Knee offsets reach +60 deg (knee_angle is negative
+    in flexion, so positive offsets straighten the knee)."""
+    return ModificationSpace((
+        CoordinateBounds("pelvis_list", -10.0, 10.0),
+        CoordinateBounds("pelvis_ty", -0.05, 0.05),
+        CoordinateBounds("lumbar_bending", -10.0, 10.0),
+        CoordinateBounds("hip_adduction_l", -10.0, 10.0),
+        CoordinateBounds("hip_adduction_r", -10.0, 10.0),
+        CoordinateBounds("knee_angle_r", -10.0, 60.0),
+    ), n_control=n_control, phase_shift=phase_shift)
+
+
+PRESETS = {"stiff_knee": stiff_knee}
+
+
+def preset(name: str, **kw) -> ModificationSpace:
+    try:
+        return PRESETS[name](**kw)
+    except KeyError:
+        raise ConfigError(f"unknown modification preset {name!r}; presets: {', '.join(PRESETS)}") from None

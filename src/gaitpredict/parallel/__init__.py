@@ -1,0 +1,1 @@
+"""Evaluation backends behind one interface: serial, local process pool, Ray."""

@@ -1,0 +1,1 @@
+"""Gait prediction: CMA-ES over the reference curves, scored by forward simulation."""

@@ -1,0 +1,51 @@
+"""What emerged: per coordinate, how the predicted gait differs from the C0 reference cycle."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.model import skeleton
+
+#: Samples of a resampled gait cycle (0..100 % inclusive).
+CYCLE_SAMPLES = 101
+
+
+def cycle_coordinates(rollout, index: int) -> np.ndarray | None:
+    """Coordinates (101 x 29, rad / m) of completed gait cycle ``index`` (0-based) of a Rollout,
+    resampled over 0..100 %; pelvis_tx relative to the cycle's start. None if not completed."""
+    bounds = rollout.cycle_bounds()
+    if index >= len(bounds):
+        return None
+    a, b = bounds[index]
+    q = skeleton.coordinates_from_qpos(rollout.qpos[a:b + 1])
+    q[:, 2] = np.unwrap(q[:, 2])
+    s = np.linspace(0.0, 1.0, q.shape[0])
+    grid = np.linspace(0.0, 1.0, CYCLE_SAMPLES)
+    out = np.stack([np.interp(grid, s, q[:, j]) for j in range(q.shape[1])], axis=1)
+    out[:, 3] -= out[0, 3]
+    return out
+
+
+def reference_cycle(curves) -> np.ndarray:
+    """The reference CurveSet as (101 x 29) over one cycle, pelvis_tx from 0."""
+    q = curves.targets(np.linspace(0.0, 1.0, CYCLE_SAMPLES))
+    q[:, 3] -= q[0, 3]
+    return q
+
+
+def compensations(predicted: np.ndarray, reference: np.ndarray) -> list[dict]:
+    """Rows per coordinate: range, peak (max) and mean of reference and prediction (deg, or m)."""
+    rows = []
+    for j, name in enumerate(C.COORDINATES):
+        if name == "pelvis_tx":
+            continue
+        scale = 1.0 if name in C.TRANSLATIONS else 180.0 / np.pi
+        p, r = predicted[:, j] * scale, reference[:, j] * scale
+        rows.append({"coordinate": name, "unit": "m" if name in C.TRANSLATIONS else "deg",
+                     "range_ref": float(np.ptp(r)), "range_pred": float(np.ptp(p)),
+                     "peak_ref": float(r.max()), "peak_pred": float(p.max()),
+                     "min_ref": float(r.min()), "min_pred": float(p.min()),
+                     "mean_ref": float(r.mean()), "mean_pred": float(p.mean()),
+                     "range_change": float(np.ptp(p) - np.ptp(r)), "mean_change": float(p.mean() - r.mean())})
+    return rows

@@ -1,0 +1,123 @@
+"""One candidate evaluation: modified curves -> simulation -> objective. Runs in workers."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict import config as config_util
+from gaitpredict.curves.curveset import CurveSet, default_library
+from gaitpredict.curves.modification import ModificationSpace, preset
+from gaitpredict.errors import GaitError
+from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
+from gaitpredict.predict import objective as O
+from gaitpredict.sim.simulator import Rollout, SimConfig, Simulator
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """What is simulated: the reference cycle, the policy, the modification space, the objective."""
+
+    sim: SimConfig = field(default_factory=SimConfig)
+    objective: O.ObjectiveConfig = field(default_factory=O.ObjectiveConfig)
+    #: A built-in library cycle ("C0-1" .. "C0-11") or a CurveSet .npz path.
+    reference: str = "C0-1"
+    #: "shipped" or a policy .npz path.
+    policy: str = "shipped"
+    preset: str = "stiff_knee"
+    phase_shift: bool = False
+    start_phase: float = 0.0
+
+
+def load_reference(ref: str) -> CurveSet:
+    if ref.endswith(".npz"):
+        return CurveSet.load(ref)
+    for c in default_library():
+        if c.name == ref:
+            return c
+    raise GaitError(f"reference {ref!r}: not a library cycle (C0-1..C0-11) nor a CurveSet .npz")
+
+
+def load_policy(spec: str) -> NumpyPolicy:
+    return shipped_policy() if spec == "shipped" else NumpyPolicy.load(spec)
+
+
+def space_of(cfg: ScenarioConfig) -> ModificationSpace:
+    return preset(cfg.preset, phase_shift=cfg.phase_shift)
+
+
+class Context:
+    """Per-process state built once per scenario: simulator, reference curves, policy."""
+
+    def __init__(self, cfg: ScenarioConfig):
+        self.cfg = cfg
+        self.sim = Simulator(cfg.sim)
+        self.reference = load_reference(cfg.reference)
+        self.policy = load_policy(cfg.policy)
+        self.space = space_of(cfg)
+
+    def simulate(self, vector: np.ndarray, phase_offset: float = 0.0) -> Rollout:
+        curves = self.space.apply(self.reference, vector)
+        return self.sim.run(curves, start_phase=self.cfg.start_phase + phase_offset, cycles=self.cfg.objective.cycles,
+                            policy=self.policy)
+
+
+_CONTEXTS: dict[str, Context] = {}
+
+
+def context(cfg: ScenarioConfig) -> Context:
+    key = json.dumps(config_util.to_dict(cfg), sort_keys=True)
+    ctx = _CONTEXTS.get(key)
+    if ctx is None:
+        _CONTEXTS.clear()
+        ctx = _CONTEXTS[key] = Context(cfg)
+    return ctx
+
+
+def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
+    total, terms = O.score(r, cfg.objective)
+    knee = r.peak_knee_flexion_deg("r")
+    return {"objective": total, "terms": terms, "cycles": r.cycles_completed, "success": bool(r.success),
+            "failure": r.failure, "failure_time_s": r.failure_time_s,
+            "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else float("nan")}
+
+
+def evaluate_task(task: tuple) -> dict:
+    """Worker entry point: ``(scenario_config, vector, phase_offset[, keep_cycle])`` -> summary dict.
+
+    With ``keep_cycle`` (0-based), the summary also holds that gait cycle's coordinates (101 x 29)."""
+    cfg, vector, offset = task[:3]
+    keep = task[3] if len(task) > 3 else None
+    ctx = context(cfg)
+    try:
+        r = ctx.simulate(np.asarray(vector, dtype=float), offset)
+    except (ValueError, FloatingPointError) as exc:  # a numerically broken candidate scores as a failure
+        return {"objective": float(sum(t.weight for t in cfg.objective.terms if t.name == "failure")) * 1.001,
+                "terms": {}, "cycles": 0, "success": False, "failure": f"diverged ({exc})", "failure_time_s": 0.0,
+                "knee_peak_last10_deg": float("nan")}
+    out = summarise(r, cfg)
+    if keep is not None:
+        from gaitpredict.predict.compensation import cycle_coordinates
+
+        c = cycle_coordinates(r, keep)
+        out["cycle"] = None if c is None else c.tolist()
+    return out
+
+
+def load_json(path: Path):
+    path = Path(path)
+    if not path.is_file():
+        raise GaitError(f"{path}: missing (has the run finished?)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise GaitError(f"{path}: not valid JSON ({exc})") from None
+
+
+def save_json(path: Path, data) -> None:
+    tmp = Path(path).with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=float))
+    tmp.replace(path)

@@ -1,0 +1,96 @@
+"""Objective terms: pure functions of a ``Rollout``, named and weighted in the config.
+
+The paper's objective is ``failure`` (a heavy penalty when the simulation falls or the legs
+collide before N gait cycles, graded by how early, so CMA-ES can climb out of failing regions)
+plus a pathology term, here ``knee_peak`` (right-knee peak flexion above the brace's limit,
+averaged over the last 10 cycles). New terms register in ``TERMS`` without touching the optimiser.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.errors import ConfigError
+from gaitpredict.sim.simulator import Rollout
+
+
+@dataclass(frozen=True)
+class Term:
+    """One weighted objective term; ``params`` are the term function's keyword arguments."""
+
+    name: str
+    weight: float
+    params: tuple[tuple[str, float], ...] = ()
+
+
+def failure(r: Rollout, *, cycles: float = 15.0) -> float:
+    """1 - (fraction of the target walk done before failing): 0 on success, 1 for a fall at t=0."""
+    if r.success and r.cycles_completed >= cycles:
+        return 0.0
+    done = r.failure_time_s if r.failure else r.steps * r.dt_s
+    return float(1.0 - min(done / (cycles * r.period_s), 1.0)) + (1e-3 if not r.success else 0.0)
+
+
+def knee_peak(r: Rollout, *, target_deg: float = 20.0, last: float = 10.0, side_r: float = 1.0) -> float:
+    """Mean over the last ``last`` completed cycles of max(0, peak knee flexion - target), deg.
+
+    With fewer completed cycles the available ones are used; with none, the peak flexion of the
+    whole simulated time stands in, so failing candidates are still ranked by their knee."""
+    side = "r" if side_r else "l"
+    peaks = r.peak_knee_flexion_deg(side)
+    if peaks.size == 0:
+        j = 7 + C.ACTUATED.index(f"knee_angle_{side}")
+        peaks = np.array([np.degrees(-r.qpos[:, j].min())]) if r.steps else np.array([90.0])
+    tail = peaks[-int(last):]
+    return float(np.mean(np.maximum(tail - target_deg, 0.0)))
+
+
+def joint_range(r: Rollout, *, coordinate_index: float, low_deg: float, high_deg: float) -> float:
+    """Mean excursion (deg) of a coordinate outside [low, high] over the simulated time."""
+    j = 7 + int(coordinate_index) - 6
+    q = np.degrees(r.qpos[:, j])
+    return float(np.mean(np.maximum(q - high_deg, 0) + np.maximum(low_deg - q, 0))) if r.steps else 0.0
+
+
+def speed(r: Rollout, *, target_m_s: float = 1.3) -> float:
+    """|mean forward pelvis speed - target| (m/s) over the simulated time."""
+    if r.steps < 2:
+        return target_m_s
+    v = (r.qpos[-1, 0] - r.qpos[0, 0]) / (r.steps * r.dt_s)
+    return float(abs(v - target_m_s))
+
+
+TERMS = {"failure": failure, "knee_peak": knee_peak, "joint_range": joint_range, "speed": speed}
+
+
+@dataclass(frozen=True)
+class ObjectiveConfig:
+    """The weighted terms (defaults: the paper's stiff-knee objective)."""
+
+    terms: tuple[Term, ...] = field(default_factory=lambda: (
+        Term("failure", 1000.0, (("cycles", 15.0),)),
+        Term("knee_peak", 1.0, (("target_deg", 20.0), ("last", 10.0))),
+    ))
+    cycles: int = 15
+
+    def __post_init__(self):
+        for t in self.terms:
+            if t.name not in TERMS:
+                raise ConfigError(f"objective: unknown term {t.name!r}; terms: {', '.join(TERMS)}")
+
+
+def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:
+    """Total objective and each term's unweighted value."""
+    values = {t.name: TERMS[t.name](r, **dict(t.params)) for t in cfg.terms}
+    total = float(sum(t.weight * values[t.name] for t in cfg.terms))
+    return total, values
+
+
+def knee_target_deg(cfg: ObjectiveConfig) -> float:
+    for t in cfg.terms:
+        if t.name == "knee_peak":
+            return float(dict(t.params).get("target_deg", 20.0))
+    return 20.0

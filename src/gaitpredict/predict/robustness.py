@@ -1,0 +1,43 @@
+"""Robustness of a prediction (Bonis et al.): re-simulate the best candidate from start phases
+drawn uniformly within +-jitter of the optimised one; count how many walk N cycles and in how
+many of those the knee constraint holds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict.objective import knee_target_deg
+from gaitpredict.predict.run import load_config
+
+
+#: The gait cycle (0-based) that Figure 1 of the paper shows: the 13th.
+FIGURE_CYCLE = 12
+
+
+def robustness(run_dir: Path, executor, *, n: int = 100, jitter: float = 0.02, seed: int = 1) -> dict:
+    """Robustness figures of a finished run; also written to ``robustness.json``."""
+    run_dir = Path(run_dir)
+    cfg = load_config(run_dir)
+    pred = E.load_json(run_dir / "prediction.json")
+    vector = np.array(pred["vector"])
+    offsets = np.random.default_rng(np.random.SeedSequence([seed, 7])).uniform(-jitter, jitter, n)
+    # Keep the 13th gait cycle of every run for the Figure-1 plot.
+    tasks = [(cfg.scenario, vector, float(o), FIGURE_CYCLE) for o in offsets]
+    results = executor.map(E.evaluate_task, tasks)
+    cycles = np.array([r["cycle"] if r["success"] and r.get("cycle") is not None else np.full((101, 29), np.nan)
+                       for r in results])
+    np.savez_compressed(run_dir / "robustness_cycles.npz", cycles=cycles, offsets=offsets,
+                        success=np.array([r["success"] for r in results]))
+    target = knee_target_deg(cfg.scenario.objective)
+    walked = [r for r in results if r["success"]]
+    held = [r for r in walked if r["knee_peak_last10_deg"] <= target + 1e-9]
+    out = {"n": n, "jitter": jitter, "seed": seed, "walked_15_cycles": len(walked), "knee_constraint_held": len(held),
+           "knee_target_deg": target, "offsets": offsets.tolist(),
+           "per_run": [{"offset": float(o), "success": r["success"], "cycles": r["cycles"], "failure": r["failure"],
+                        "knee_peak_last10_deg": r["knee_peak_last10_deg"]} for o, r in zip(offsets, results)]}
+    E.save_json(run_dir / "robustness.json", out)
+    return out
+

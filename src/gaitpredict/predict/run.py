@@ -1,0 +1,267 @@
+"""The prediction run: CMA-ES (pycma) over the modification vector, resumable per generation.
+
+Everything lives in the run directory: ``config.json``, ``run.json`` (versions, git hash),
+``state.pkl`` (CMA-ES state after every generation), ``generations.csv``, pycma's own files under
+``cma/``, and at the end ``prediction.json`` plus the best candidate's curves and rollout.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import pickle
+import platform
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cma
+import numpy as np
+
+from gaitpredict import config as config_util
+from gaitpredict.errors import GaitError
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict.objective import knee_target_deg
+
+
+@dataclass(frozen=True)
+class PredictConfig:
+    """The prediction search."""
+
+    scenario: E.ScenarioConfig = field(default_factory=E.ScenarioConfig)
+    seed: int = 1
+    #: Initial step size in the normalised space (each parameter's bounds map to [0, 1]).
+    sigma0: float = 0.15
+    #: Population size; 0 = pycma's default 4 + 3 ln(n).
+    popsize: int = 0
+    max_generations: int = 40
+    #: Stop as soon as the best objective is at or below this (0: walks N cycles and meets the target).
+    target_objective: float = 0.0
+    #: "none", "ipop" (restart with doubled population) or "bipop" (alternate large and small populations).
+    restarts: str = "none"
+    max_restarts: int = 3
+    #: Beyond the paper: score each candidate over this many start phases spread within
+    #: +-``robust_jitter`` (fraction of cycle) and take the mean objective. 1 = the paper's single phase.
+    robust_phases: int = 1
+    robust_jitter: float = 0.02
+    executor: str = "pool"
+    workers: int = 0
+    ray_address: str = ""
+
+
+FULL = dict(max_generations=300, restarts="ipop", max_restarts=4)
+
+
+def phase_offsets(cfg: PredictConfig) -> np.ndarray:
+    if cfg.robust_phases <= 1:
+        return np.zeros(1)
+    return np.linspace(-cfg.robust_jitter, cfg.robust_jitter, cfg.robust_phases)
+
+
+def _git_hash() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+@dataclass
+class SearchState:
+    """Everything needed to continue a search after a kill."""
+
+    es: cma.CMAEvolutionStrategy
+    restart: int
+    popsize: int
+    generation: int
+    evaluations: int
+    best_x: np.ndarray
+    best_objective: float
+    best_summary: dict
+    wall_s: float
+
+
+class PredictionRun:
+    """One CMA-ES search in ``run_dir``."""
+
+    def __init__(self, cfg: PredictConfig, run_dir: Path):
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.space = E.space_of(cfg.scenario)
+        self.lo, self.hi = self.space.bounds()
+        self.offsets = phase_offsets(cfg)
+
+    # vectors ---------------------------------------------------------------------------------
+    def to_physical(self, x) -> np.ndarray:
+        return self.lo + np.clip(np.asarray(x, dtype=float), 0.0, 1.0) * (self.hi - self.lo)
+
+    def x0(self) -> np.ndarray:
+        return (0.0 - self.lo) / (self.hi - self.lo)
+
+    def _new_es(self, restart: int, popsize: int) -> cma.CMAEvolutionStrategy:
+        cfg = self.cfg
+        seed = int(np.random.SeedSequence([cfg.seed, restart]).generate_state(1)[0] % (2**31 - 2)) + 1
+        (self.run_dir / "cma").mkdir(parents=True, exist_ok=True)
+        opts = {"seed": seed, "bounds": [0.0, 1.0], "verbose": -3, "verb_disp": 0, "verb_log": 1,
+                "verb_filenameprefix": str(self.run_dir / "cma" / f"restart{restart}_"), "maxiter": 10**9}
+        if popsize:
+            opts["popsize"] = popsize
+        sigma = cfg.sigma0
+        if cfg.restarts == "bipop" and restart % 2 == 1:
+            # BIPOP's small regime: default population, smaller random step size.
+            rng = np.random.default_rng(seed)
+            sigma = cfg.sigma0 * 10 ** (-2 * rng.random())
+            opts.pop("popsize", None)
+        return cma.CMAEvolutionStrategy(self.x0(), sigma, opts)
+
+    # evaluation ------------------------------------------------------------------------------
+    def evaluate(self, executor, xs: list[np.ndarray]) -> list[dict]:
+        """Score candidates: one task per (candidate, start phase); the mean over phases."""
+        tasks = [(self.cfg.scenario, self.to_physical(x), float(o)) for x in xs for o in self.offsets]
+        out = executor.map(E.evaluate_task, tasks)
+        k = len(self.offsets)
+        results = []
+        for i in range(len(xs)):
+            part = out[i * k:(i + 1) * k]
+            objective = float(np.mean([p["objective"] for p in part]))
+            results.append({"objective": objective, "phases": part, "success_rate": float(np.mean(
+                [p["success"] for p in part]))})
+        return results
+
+    # persistence -----------------------------------------------------------------------------
+    @property
+    def state_path(self) -> Path:
+        return self.run_dir / "state.pkl"
+
+    def save_state(self, st: SearchState) -> None:
+        tmp = self.state_path.with_suffix(".tmp")
+        with open(tmp, "wb") as f:
+            pickle.dump(st, f)
+        tmp.replace(self.state_path)
+
+    def load_state(self) -> SearchState:
+        with open(self.state_path, "rb") as f:
+            return pickle.load(f)
+
+    def write_run_info(self) -> None:
+        import mujoco
+
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        E.save_json(self.run_dir / "config.json", config_util.to_dict(self.cfg))
+        E.save_json(self.run_dir / "run.json", {
+            "git": _git_hash(), "python": platform.python_version(),
+            "versions": {"mujoco": mujoco.__version__, "cma": cma.__version__, "numpy": np.__version__},
+            "parameters": self.space.size, "labels": self.space.labels()})
+
+    # the loop --------------------------------------------------------------------------------
+    def search(self, executor, *, resume: bool = False, progress: bool = True, should_stop=None) -> SearchState:
+        cfg = self.cfg
+        if resume:
+            if not self.state_path.is_file():
+                raise GaitError(f"{self.run_dir}: no state.pkl to resume from")
+            st = self.load_state()
+        else:
+            self.write_run_info()
+            st = SearchState(self._new_es(0, cfg.popsize), 0, cfg.popsize, 0, 0, self.x0(), float("inf"), {}, 0.0)
+        csv_path = self.run_dir / "generations.csv"
+        if not resume or not csv_path.is_file():
+            with open(csv_path, "w", newline="") as f:
+                csv.writer(f).writerow(["generation", "restart", "evaluations", "best_objective", "gen_best",
+                                        "gen_median", "success_rate", "best_failure", "best_knee_peak",
+                                        "gen_best_failure_term", "gen_best_knee_term", "wall_s"])
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.max_generations, initial=st.generation, unit="gen", dynamic_ncols=True)
+        try:
+            while st.generation < cfg.max_generations and st.best_objective > cfg.target_objective:
+                if should_stop is not None and should_stop(st):
+                    break
+                if st.es.stop():
+                    if cfg.restarts == "none" or st.restart >= cfg.max_restarts:
+                        break
+                    st.restart += 1
+                    base = st.es.popsize
+                    st.popsize = base * 2 if cfg.restarts == "ipop" or st.restart % 2 == 0 else base
+                    st.es = self._new_es(st.restart, st.popsize)
+                t0 = time.perf_counter()
+                xs = st.es.ask()
+                results = self.evaluate(executor, xs)
+                objs = [r["objective"] for r in results]
+                st.es.tell(xs, objs)
+                st.es.logger.add()
+                st.generation += 1
+                st.evaluations += len(xs) * len(self.offsets)
+                i = int(np.argmin(objs))
+                if objs[i] < st.best_objective:
+                    st.best_objective, st.best_x, st.best_summary = objs[i], np.asarray(xs[i]).copy(), results[i]
+                st.wall_s += time.perf_counter() - t0
+                gb = results[i]["phases"][0]["terms"]
+                success = float(np.mean([r["success_rate"] for r in results]))
+                with open(csv_path, "a", newline="") as f:
+                    csv.writer(f).writerow([
+                        st.generation, st.restart, st.evaluations, round(st.best_objective, 6), round(objs[i], 6),
+                        round(float(np.median(objs)), 6), round(success, 4),
+                        round(st.best_summary["phases"][0]["terms"].get("failure", float("nan")), 6),
+                        round(st.best_summary["phases"][0]["terms"].get("knee_peak", float("nan")), 4),
+                        round(gb.get("failure", float("nan")), 6), round(gb.get("knee_peak", float("nan")), 4),
+                        round(st.wall_s, 2)])
+                self.save_state(st)
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(best=f"{st.best_objective:.3f}", success=f"{100 * success:.0f}%",
+                                    knee=f"{st.best_summary['phases'][0]['knee_peak_last10_deg']:.1f}deg")
+        finally:
+            if bar is not None:
+                bar.close()
+        return st
+
+    def finish(self, st: SearchState) -> dict:
+        """Re-simulate the best candidate here, check it reproduces, save the prediction."""
+        vector = self.to_physical(st.best_x)
+        again = self.evaluate(E_serial(), [st.best_x])[0]
+        reproduced = again["objective"] == st.best_objective
+        scen = self.cfg.scenario
+        ctx = E.context(scen)
+        curves = ctx.space.apply(ctx.reference, vector, name="prediction")
+        curves.save(self.run_dir / "best_curves.npz")
+        rollout = ctx.simulate(vector)
+        rollout.save(self.run_dir / "best_rollout.npz")
+        from gaitpredict.report.export import write_csv, write_mot
+
+        coords = rollout.coordinates()
+        write_mot(self.run_dir / "prediction.mot", rollout.time_s, coords, name="gaitpredict prediction")
+        write_csv(self.run_dir / "prediction.csv", rollout.time_s, coords)
+        ref_q = ctx.reference.targets(rollout.start_phase + rollout.time_s / rollout.period_s)
+        write_mot(self.run_dir / "reference.mot", rollout.time_s, ref_q, name=f"gaitpredict reference {ctx.reference.name}")
+        knee = rollout.peak_knee_flexion_deg("r")
+        pred = {
+            "objective": st.best_objective, "objective_reevaluated": again["objective"], "reproduced": reproduced,
+            "terms": st.best_summary["phases"][0]["terms"], "generations": st.generation,
+            "evaluations": st.evaluations, "search_wall_s": round(st.wall_s, 1), "restarts": st.restart,
+            "parameters": self.space.size, "labels": self.space.labels(), "vector": vector.tolist(),
+            "cycles_completed": rollout.cycles_completed, "success": rollout.success,
+            "failure": rollout.failure or None, "knee_target_deg": knee_target_deg(scen.objective),
+            "knee_peak_per_cycle_deg": [round(float(k), 3) for k in knee],
+            "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None,
+            "robust_phases": self.cfg.robust_phases,
+        }
+        E.save_json(self.run_dir / "prediction.json", pred)
+        if not reproduced:
+            raise GaitError(f"{self.run_dir}: best candidate re-simulated to objective {again['objective']!r}, "
+                            f"stored {st.best_objective!r}: the simulation is not deterministic")
+        return pred
+
+
+def E_serial():
+    from gaitpredict.parallel.executors import SerialExecutor
+
+    return SerialExecutor()
+
+
+def load_config(run_dir: Path) -> PredictConfig:
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise GaitError(f"{run_dir}: not a prediction run (no config.json)")
+    return config_util.from_dict(PredictConfig, json.loads(path.read_text()))

@@ -1,0 +1,1 @@
+"""Results people can look at: plots, video, OpenSim export, HTML report."""

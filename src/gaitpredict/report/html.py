@@ -1,0 +1,169 @@
+"""A self-contained HTML report per prediction run: summary, plots, video, compensations.
+
+Images and the GIF are embedded (base64); the WebM video and the .mot/.csv exports sit beside the
+HTML file in the run directory. The report reads the run's artefacts only.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.curves.curveset import CurveSet
+from gaitpredict.predict import compensation
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict.run import load_config
+from gaitpredict.report import plots
+from gaitpredict.sim.simulator import Rollout
+
+SHIPPED_TRAINING_CURVE = Path(__file__).parents[1] / "policy" / "shipped" / "training_curve.png"
+
+
+def _img(path: Path, alt: str) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode()
+    mime = "image/gif" if str(path).endswith(".gif") else "image/png"
+    return f'<figure><img alt="{html.escape(alt)}" src="data:{mime};base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+
+def _table(rows: list[dict], fmt: str = "{:.2f}") -> str:
+    if not rows:
+        return "<p>none</p>"
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in rows[0])
+    body = "".join("<tr>" + "".join(
+        f"<td>{fmt.format(v) if isinstance(v, float) else html.escape(str(v))}</td>" for v in r.values()) + "</tr>"
+        for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def measured_grf() -> np.ndarray | None:
+    path = Path(__file__).parents[1] / "curves" / "library" / "grf_vertical_bw.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as z:
+        return z["grf"]
+
+
+def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
+    """Write ``report.html`` (and its figures, video) into the run directory; returns its path."""
+    run_dir = Path(run_dir)
+    cfg = load_config(run_dir)
+    pred = E.load_json(run_dir / "prediction.json")
+    info = E.load_json(run_dir / "run.json")
+    rob = E.load_json(run_dir / "robustness.json") if (run_dir / "robustness.json").is_file() else None
+    rollout = Rollout.load(run_dir / "best_rollout.npz")
+    reference = E.load_reference(cfg.scenario.reference)
+    fig_dir = run_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    target = pred["knee_target_deg"]
+    space = E.space_of(cfg.scenario)
+
+    ref_cycle = compensation.reference_cycle(reference)
+    k13 = 12 if len(rollout.cycle_bounds()) > 12 else len(rollout.cycle_bounds()) - 1
+    best_cycle = compensation.cycle_coordinates(rollout, k13) if k13 >= 0 else None
+    if (run_dir / "robustness_cycles.npz").is_file():
+        with np.load(run_dir / "robustness_cycles.npz") as z:
+            preds = z["cycles"]
+    else:
+        preds = np.array([best_cycle]) if best_cycle is not None else np.zeros((0, 101, 29))
+    names = [c.name for c in space.coordinates] + [n for n in plots.MAIN_COORDINATES
+                                                     if n not in [c.name for c in space.coordinates]]
+    figures = [(plots.plot_figure1(ref_cycle, preds, names, fig_dir / "figure1.png",
+                                   c1=[c for c in c1_cycles], knee_target_deg=target,
+                                   cycle_label=f"{k13 + 1}th" if k13 >= 0 else "first"),
+                "Figure 1: joint angles during the 13th gait cycle; green C0 reference, red every successful "
+                "robustness prediction" + (", blue C1" if c1_cycles else ""))]
+    figures.append((plots.plot_convergence(run_dir / "generations.csv", fig_dir / "convergence.png"),
+                    "CMA-ES convergence: best and median objective per generation, and each term"))
+    ref_peak = float(np.degrees(-ref_cycle[:, C.index("knee_angle_r")].min()))
+    figures.append((plots.plot_knee_per_cycle(pred["knee_peak_per_cycle_deg"], ref_peak, target,
+                                              fig_dir / "knee_per_cycle.png"),
+                    "Right-knee peak flexion in every gait cycle of the best prediction"))
+    bounds = rollout.cycle_bounds()
+    if bounds:
+        a, b = bounds[k13]
+        bw = 62.0 * 9.81
+        g = rollout.grf_vertical_n[a:b + 1] / bw
+        grid = np.linspace(0, 1, 101)
+        s = np.linspace(0, 1, g.shape[0])
+        sim_bw = np.stack([np.interp(grid, s, g[:, 0]), np.interp(grid, s, g[:, 1])], axis=1)
+        figures.append((plots.plot_grf(sim_bw, measured_grf(), fig_dir / "grf.png"),
+                        "Vertical ground reaction force over the gait cycle: simulated vs measured (C0, right foot)"))
+    if SHIPPED_TRAINING_CURVE.is_file() and cfg.scenario.policy == "shipped":
+        figures.append((SHIPPED_TRAINING_CURVE, "Training curves of the shipped policy"))
+
+    video_html = ""
+    if video:
+        from gaitpredict.report.video import render_frames, write_video
+
+        ref_qpos = _reference_qpos(reference, rollout)
+        frames = render_frames([rollout.qpos, ref_qpos], rollout.dt_s, model_cfg=cfg.scenario.sim.model,
+                               max_seconds=8.0)
+        write_video(frames, run_dir / "video.webm")
+        write_video(frames, run_dir / "video.mp4")
+        write_video(frames[::2], run_dir / "video.gif", fps=15)
+        video_html = ('<h2>Video</h2><p>Left: prediction. Right: the C0 reference played kinematically.</p>'
+                      '<video controls loop muted autoplay width="960" src="video.webm"></video>'
+                      '<p><a href="video.mp4">video.mp4</a></p>' + _img(run_dir / "video.gif", "animated preview"))
+
+    comp = []
+    if best_cycle is not None:
+        comp = [{"coordinate": r["coordinate"], "unit": r["unit"], "range C0": r["range_ref"],
+                 "range pred": r["range_pred"], "peak C0": r["peak_ref"], "peak pred": r["peak_pred"],
+                 "mean C0": r["mean_ref"], "mean pred": r["mean_pred"], "range change": r["range_change"],
+                 "mean change": r["mean_change"]}
+                for r in compensation.compensations(best_cycle, ref_cycle)]
+        comp.sort(key=lambda r: -abs(r["range change"]) * (1 if r["unit"] == "deg" else 100))
+    summary = [
+        {"item": "reference cycle", "value": cfg.scenario.reference},
+        {"item": "policy", "value": cfg.scenario.policy},
+        {"item": "modification space", "value": f"{cfg.scenario.preset}: {pred['parameters']} parameters"},
+        {"item": "objective (stored / re-simulated)", "value": f"{pred['objective']:.6g} / {pred['objective_reevaluated']:.6g}"},
+        *({"item": f"term {k}", "value": f"{v:.6g}"} for k, v in pred["terms"].items()),
+        {"item": "gait cycles walked", "value": pred["cycles_completed"]},
+        {"item": "right-knee peak flexion, mean of last 10 cycles",
+         "value": f"{pred['knee_peak_last10_deg']:.2f} deg (target {target:.0f} deg; C0 {ref_peak:.1f} deg)"
+         if pred["knee_peak_last10_deg"] is not None else "n/a"},
+        {"item": "robustness", "value": (f"{rob['walked_15_cycles']}/{rob['n']} walked 15 cycles (start phase "
+                                         f"+-{100 * rob['jitter']:.0f} %); knee constraint held in "
+                                         f"{rob['knee_constraint_held']}") if rob else "not run"},
+        {"item": "robust objective phases", "value": cfg.robust_phases},
+        {"item": "generations / evaluations", "value": f"{pred['generations']} / {pred['evaluations']}"},
+        {"item": "search time", "value": f"{pred['search_wall_s']:.0f} s"},
+        {"item": "seed", "value": cfg.seed},
+        {"item": "git", "value": info.get("git", "?")},
+        {"item": "versions", "value": json.dumps(info.get("versions", {}))},
+    ]
+    body = f"""<!doctype html><html><head><meta charset="utf-8"><title>gaitpredict report: {html.escape(run_dir.name)}</title>
+<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}}
+table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;font-size:13px;text-align:right}}
+td:first-child,th:first-child{{text-align:left}}img{{max-width:100%}}figure{{margin:1em 0}}figcaption{{color:#555;font-size:13px}}</style>
+</head><body>
+<h1>Stiff-knee gait prediction</h1>
+<p>Predicted gait of the C0 subject with the right knee's flexion limited to {target:.0f} deg, by forward
+simulation: CMA-ES over the control points of the reference curves, each candidate walked by the learned
+balance policy. Angles in degrees, gait2392 sign conventions (knee flexion negative).</p>
+<h2>Summary</h2>{_table(summary)}
+<h2>Plots</h2>{"".join(_img(p, cap) for p, cap in figures)}
+{video_html}
+<h2>What emerged: changes vs C0 ({k13 + 1}th cycle of the best prediction)</h2>{_table(comp)}
+<h2>Files</h2><ul><li><a href="prediction.mot">prediction.mot</a> (OpenSim, degrees)</li>
+<li><a href="reference.mot">reference.mot</a></li><li><a href="prediction.csv">prediction.csv</a></li>
+<li><a href="config.json">config.json</a></li><li><a href="generations.csv">generations.csv</a></li></ul>
+</body></html>"""
+    out = run_dir / "report.html"
+    out.write_text(body)
+    return out
+
+
+def _reference_qpos(reference: CurveSet, rollout: Rollout) -> np.ndarray:
+    from gaitpredict.model import skeleton
+
+    phases = rollout.start_phase + rollout.time_s / rollout.period_s
+    q = skeleton.qpos_from_coordinates(reference.targets(phases))
+    q[:, 2] += 1.0  # walk beside the prediction, not through it
+    return q
