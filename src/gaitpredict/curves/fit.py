@@ -142,20 +142,32 @@ def max_abs_error(curves: CurveSet, cycle: GaitCycle) -> np.ndarray:
 
 
 def build_library(cycles: list[GaitCycle], out_dir, cfg: FitConfig = FitConfig(), *, progress=None) -> list[CurveSet]:
-    """Fit every cycle (optimal placement) and save ``<trial>.npz`` files into ``out_dir``."""
+    """Ground-align every cycle to the skeleton, fit it (optimal placement) and save
+    ``<trial>.npz`` files into ``out_dir``."""
     from pathlib import Path
 
+    from gaitpredict.model.calibrate import ground_aligned
+
+    cycles = [ground_aligned(c) for c in cycles]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if all(c.grf_vertical_bw.size for c in cycles):
         # Measured right-foot vertical GRF (body weights) per cycle, for the report's GRF plot.
         np.savez_compressed(out / "grf_vertical_bw.npz", grf=np.array([c.grf_vertical_bw for c in cycles]),
                             trials=np.array([c.info.trial for c in cycles]))
+    import multiprocessing as mp
+    import os
+
     sets = []
-    for c in cycles:
-        s = fit_cycle(c, cfg)
-        s.save(out / f"{c.info.trial}.npz")
-        sets.append(s)
-        if progress:
-            progress(c, s)
+    with mp.get_context("spawn").Pool(os.cpu_count() or 1) as pool:
+        for c, s in zip(cycles, pool.imap(_fit_one, [(c, cfg) for c in cycles])):
+            s.save(out / f"{c.info.trial}.npz")
+            sets.append(s)
+            if progress:
+                progress(c, s)
     return sets
+
+
+def _fit_one(args) -> CurveSet:
+    cycle, cfg = args
+    return fit_cycle(cycle, cfg)

@@ -62,7 +62,7 @@ DATASETS: dict[str, Dataset] = {
                      "14e19e82f57cda414ba8f2deff31fa4bcde00737f12612de06f64af9582cdc20"),
             DataFile("subject1.osim", "OpenSimModel/subject1/subject1.osim",
                      "3b223f733293fc16f5c20cf7e74091d78ec61f3d451c91655498c71d5118e6e9"),
-            DataFile("subject1_model_figures.json", "", 
+            DataFile("subject1_model_figures.json", "",
                      "d50cb7fa64a3ba8e5d733bcebf7941a17e2e2969eec657dbae8cd490fc349bae",
                      downloadable=False),
         ),
@@ -135,6 +135,8 @@ def download(url: str, dest: Path, sha256: str, *, progress: bool = True, timeou
     except (urllib.error.URLError, OSError, TimeoutError) as exc:
         tmp.unlink(missing_ok=True)
         reason = getattr(exc, "reason", exc)
+        if isinstance(exc, urllib.error.HTTPError):
+            reason = f"HTTP {exc.code} {exc.reason}"
         raise GaitError(f"cannot download {url}: {reason}") from None
     if h.hexdigest() != sha256:
         tmp.unlink(missing_ok=True)

@@ -3,8 +3,9 @@
 The contact spheres' heights in the foot frames are set so that, in mid-stance (15-35 % of the
 cycle for the right foot, 65-85 % for the left), when the foot is flat, each sphere just touches
 the floor (y = 0) on average over the C0 cycles posed by the measured coordinates. This absorbs the
-offset between the lab's floor and the model's foot geometry. (The model's toes are welded, so at
-toe-off the forefoot spheres sink a little: the real foot bends at the toes there.)
+offset between the lab's floor and the model's foot geometry. The model's toes are welded, so the
+feet touch the floor through the heel and the ball of the foot only: a welded toe tip would sink
+at toe-off, where the real foot bends at the toes and rolls over the ball.
 Regenerate with ``gaitpredict model calibrate`` (needs the falisse2019 dataset).
 """
 
@@ -21,8 +22,7 @@ from gaitpredict.model import skeleton
 #: Penetration (m) of the lowest sphere point at its lowest reference pose.
 PENETRATION_M = 0.002
 
-_SPHERES = {"heel": ("heel_r", "heel_l"), "ball": ("ball_lat_r", "ball_med_r", "ball_lat_l", "ball_med_l"),
-            "toe": ("toe_r", "toe_l")}
+_SPHERES = {"heel": ("heel_r", "heel_l"), "ball": ("ball_lat_r", "ball_med_r", "ball_lat_l", "ball_med_l")}
 
 
 MID_STANCE = (0.15, 0.35)
@@ -61,3 +61,30 @@ def write_contacts(contacts: dict) -> None:
     fig = skeleton.figures()
     fig["contacts"] = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in contacts.items()}
     skeleton.FIGURES.write_text(json.dumps(fig, indent=1))
+
+
+def ground_aligned(cycle: GaitCycle, cfg=skeleton.ModelConfig()) -> GaitCycle:
+    """The cycle with pelvis_ty shifted, sample by sample, so that the lowest contact sphere just
+    touches the floor when the skeleton is posed by it.
+
+    Measured pelvis heights and the model's rigid feet disagree by a few centimetres over the
+    cycle (soft tissue, the welded toes): unaligned, the reference floats at heel strike and sinks
+    at toe-off, and every simulation starting from it begins with a jump or a kick.
+    """
+    from dataclasses import replace
+
+    from gaitpredict import coordinates as C
+
+    model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg))
+    data = mujoco.MjData(model)
+    spheres = [model.geom(n).id for names in _SPHERES.values() for n in names]
+    r = cfg.foot_sphere_radius_m
+    values = cycle.values.copy()
+    j = C.index("pelvis_ty")
+    for k, qpos in enumerate(skeleton.qpos_from_coordinates(cycle.values)):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        lowest = float(min(data.geom_xpos[g][1] for g in spheres)) - r
+        values[k, j] -= lowest + PENETRATION_M
+    return replace(cycle, values=values, info=replace(cycle.info, notes=cycle.info.notes + (
+        "pelvis_ty aligned so the lowest foot contact sphere touches the floor",)))

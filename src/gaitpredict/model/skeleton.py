@@ -7,8 +7,8 @@ subject's scaled OpenSim model (Falisse et al. 2019). Simplifications, each deli
 - the knee is a pin joint about z (the subject's model has no coupled knee translation);
 - mtp, radioulnar and wrist joints are welded (toes, radius and hand ride on their parents);
 - segments are capsules, spheres and boxes; feet touch the ground only through contact spheres
-  under the heel, the forefoot and the toes (heights calibrated on the C0 reference, see
-  ``calibrate_contacts``);
+  under the heel and the ball of the foot (the toes are welded, so a toe-tip sphere would sink at
+  toe-off); heights calibrated on the C0 reference (``calibrate.calibrate_contacts``);
 - the pelvis hangs on a free joint; its orientation is OpenSim's body-fixed Z-X-Y sequence
   (tilt, list, rotation).
 """
@@ -148,7 +148,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
             + foot_geoms
             + f'<body name="toes_{side}" pos="{_v(toes)}">{_inertial(B[f"toes_{side}"])}'
             + f'<geom name="toe_{side}" type="sphere" pos="{_v([c["toe_x"], c["toe_y"], 0])}" size="{r_foot}" '
-              f'contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
+              'contype="0" conaffinity="0" material="foot"/>'
             + "</body></body></body></body></body>"
         )
 

@@ -14,7 +14,7 @@ import os
 import platform
 import subprocess
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,8 @@ class PPOConfig:
     """Every PPO hyperparameter."""
 
     env: EnvConfig = field(default_factory=EnvConfig)
+    #: "imitation" (the gait policy) or "toy" (a one-joint check of the plumbing).
+    task: str = "imitation"
     #: 1-based C0 cycles to train on.
     clips: str = "1-8"
     seed: int = 1
@@ -55,13 +57,21 @@ class PPOConfig:
 
 # -- environment workers --------------------------------------------------------------------
 
-def _worker(remote, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.SeedSequence):
+def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
+    if task == "toy":
+        from gaitpredict.policy.toy import ToyTrackingEnv
+
+        return [ToyTrackingEnv() for _ in range(n_env)]
     from gaitpredict.curves.curveset import default_library, select
     from gaitpredict.policy.env import ImitationEnv
 
-    os.environ["OMP_NUM_THREADS"] = "1"
     curves = select(default_library(), clips)
-    envs = [ImitationEnv(curves, cfg) for _ in range(n_env)]
+    return [ImitationEnv(curves, cfg) for _ in range(n_env)]
+
+
+def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.SeedSequence):
+    os.environ["OMP_NUM_THREADS"] = "1"
+    envs = make_envs(task, clips, cfg, n_env)
     seeds = seed_seq.generate_state(n_env)
     obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(envs, seeds)])
     remote.send(obs)
@@ -79,7 +89,8 @@ def _worker(remote, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.
             o[i], rew[i], term[i], trunc[i], info = e.step(data[i])
             if term[i] or trunc[i]:
                 final[i] = o[i]
-                ep_info.append((e.sim.steps * e.sim.dt, e.sim.tracker.cycles_completed))
+                sim = getattr(e, "sim", None)
+                ep_info.append((sim.steps * sim.dt, sim.tracker.cycles_completed) if sim else (e.t, 0))
                 o[i] = e.reset()[0]
         remote.send((o, rew, term, trunc, final, ep_info))
 
@@ -92,7 +103,7 @@ class VecEnv:
         self.remotes, self.procs = [], []
         for child_seq in seed_seq.spawn(cfg.n_workers):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, cfg.clips, cfg.env, cfg.envs_per_worker, child_seq),
+            p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker, child_seq),
                             daemon=True)
             p.start()
             self.remotes.append(parent)
@@ -163,10 +174,6 @@ def _git_hash() -> str:
         return "unknown"
 
 
-def _to_dict(cfg) -> dict:
-    return json.loads(json.dumps(asdict(cfg), default=list))
-
-
 class Trainer:
     """PPO training run living in ``run_dir`` (config, versions, metrics, checkpoints, policy)."""
 
@@ -178,12 +185,11 @@ class Trainer:
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(cfg.seed)
-        from gaitpredict.sim.simulator import Simulator
-
-        n_obs = Simulator(cfg.env.sim).obs_size
-        self.actor = _mlp(torch, (n_obs, *cfg.hidden, 23), 0.01)
+        probe = make_envs(cfg.task, cfg.clips, cfg.env, 1)[0]
+        n_obs, self.n_act = probe.observation_space.shape[0], probe.action_space.shape[0]
+        self.actor = _mlp(torch, (n_obs, *cfg.hidden, self.n_act), 0.01)
         self.critic = _mlp(torch, (n_obs, *cfg.hidden, 1), 1.0)
-        self.log_std = torch.nn.Parameter(torch.full((23,), cfg.log_std_init))
+        self.log_std = torch.nn.Parameter(torch.full((self.n_act,), cfg.log_std_init))
         self.opt = torch.optim.Adam([*self.actor.parameters(), *self.critic.parameters()], lr=cfg.learning_rate,
                                     eps=1e-5)
         self.norm = RunningNorm(n_obs)
@@ -230,7 +236,9 @@ class Trainer:
         import mujoco
         import torch
 
-        info = {"config": _to_dict(self.cfg), "git": _git_hash(), "python": platform.python_version(),
+        from gaitpredict import config as config_util
+
+        info = {"config": config_util.to_dict(self.cfg), "git": _git_hash(), "python": platform.python_version(),
                 "versions": {"torch": torch.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}}
         (self.run_dir / "run.json").write_text(json.dumps(info, indent=1))
 
@@ -266,7 +274,7 @@ class Trainer:
                 frac = self.steps / cfg.total_steps
                 self.log_std.data.fill_(cfg.log_std_init + frac * (cfg.log_std_final - cfg.log_std_init))
                 obs_b = np.zeros((T, n, envs.obs.shape[1]))
-                act_b = np.zeros((T, n, 23))
+                act_b = np.zeros((T, n, self.n_act))
                 logp_b, rew_b, done_b, val_b = (np.zeros((T, n)) for _ in range(4))
                 std = float(np.exp(self.log_std.item() if self.log_std.numel() == 1 else self.log_std[0].item()))
                 for t in range(T):

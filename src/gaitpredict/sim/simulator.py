@@ -233,6 +233,9 @@ class Simulator:
         failure cause ("" while walking)."""
         m, d = self.model, self.data
         i0, sub = self.steps, self.cfg.control_substeps
+        if not np.isfinite(correction).all():
+            self.failure, self.failure_time = "diverged", i0 * self.dt
+            return self.failure
         self._extend_targets(i0 + sub)
         targets, qpos, sens, ctrl = self.targets, self.qpos_log, self.sens_log, d.ctrl
         for i in range(i0, i0 + sub):
@@ -289,6 +292,7 @@ class GaitEvents:
         self.last_off_s = {"r": -1.0, "l": -1.0}
         # A run starting at phase 0 begins at a right heel strike: that is cycle 1's start.
         self.started = start_phase % 1.0 < 1e-9
+        self._badqacc = 0
 
     @property
     def cycles_completed(self) -> int:
@@ -303,7 +307,11 @@ class GaitEvents:
         """Process the sensor rows of one control interval; returns (failure, time) or ("", 0)."""
         cfg = self.cfg
         t = (first_step + 1 + np.arange(rows.shape[0])) * self.dt
-        if not np.all(np.isfinite(last_qpos)) or np.max(np.abs(data.qvel)) > cfg.max_speed:
+        # MuJoCo resets the state itself when accelerations blow up (mjWARN_BADQACC) or a control
+        # is not finite (mjWARN_BADCTRL): both count as divergence, like NaNs or exploding speeds.
+        if (not np.all(np.isfinite(last_qpos)) or np.max(np.abs(data.qvel)) > cfg.max_speed
+                or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > self._badqacc
+                or data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number > 0):
             return "diverged", float(t[-1])
         bad = np.flatnonzero(rows[:, _SENS_FALL].max(axis=1) > 0)
         legs = np.flatnonzero(rows[:, _SENS_LEGS] > 0)

@@ -1,0 +1,32 @@
+import os
+from pathlib import Path
+
+import pytest
+
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def falisse_cache():
+    """The dataset cache with falisse2019 (CI points GAITPREDICT_DATA at ../shared/data)."""
+    from gaitpredict.data import registry
+
+    root = Path(os.environ["GAITPREDICT_DATA"]) if os.environ.get("GAITPREDICT_DATA") else SHARED_DATA
+    if not all(registry.is_cached("falisse2019", f.name, root=root) for f in registry.dataset("falisse2019").files):
+        pytest.skip(f"falisse2019 not in the cache {root} (run: gaitpredict data fetch falisse2019)")
+    os.environ["GAITPREDICT_DATA"] = str(root)
+    return root
+
+
+@pytest.fixture(scope="session")
+def falisse_cycles(falisse_cache):
+    from gaitpredict.data.preprocess import falisse_cycles
+
+    return falisse_cycles()
+
+
+@pytest.fixture(scope="session")
+def library():
+    from gaitpredict.curves.curveset import default_library
+
+    return default_library()

@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+
+from gaitpredict import coordinates as C
+from gaitpredict.curves import fit, nurbs
+from gaitpredict.curves.curveset import CurveSet, default_library, select
+from gaitpredict.curves.modification import preset, stiff_knee
+from gaitpredict.errors import ConfigError, GaitError
+
+
+def test_placement_beats_least_squares_and_is_deterministic(falisse_cycles):
+    c = falisse_cycles[0]
+    y = c.column("knee_angle_r")
+    cfg = fit.FitConfig(max_evaluations=600)
+    a = fit.fit_curve(c.phase, y, cfg)
+    b = fit.fit_curve(c.phase, y, cfg)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.values, b.values)
+    lsq = fit.least_squares_uniform(c.phase, y, 8)
+    err_lsq = np.abs(nurbs.uniform_design(8, c.phase) @ lsq - y).max()
+    err_opt = np.abs(nurbs.evaluate(a.positions, a.values, a.weights, c.phase)[0] - y).max()
+    assert err_opt < 0.5 * err_lsq
+
+
+def test_library_loads_offline(monkeypatch, tmp_path):
+    monkeypatch.setenv("GAITPREDICT_DATA", str(tmp_path / "empty"))
+    lib = default_library()
+    assert [s.name for s in lib] == [f"C0-{i}" for i in range(1, 12)]
+    for s in lib:
+        assert s.coordinate_names == C.COORDINATES and s.n_control == 8
+        assert 0.95 < s.stride_time_s < 1.15
+
+
+def test_library_reproduces_cycles(falisse_cycles, library):
+    for cyc, curves in zip(falisse_cycles, library):
+        err = np.degrees(fit.max_abs_error(curves, cyc))
+        angles = [i for i, n in enumerate(C.COORDINATES) if n in C.ANGLES]
+        assert err[angles].max() < 2.0
+
+
+def test_fast_targets_match_exact(library):
+    s = library[0]
+    ph = np.random.default_rng(0).uniform(-1, 3, 500)
+    np.testing.assert_allclose(s.targets(ph), s.evaluate(ph)[0], atol=1e-8)
+
+
+def test_curveset_roundtrip(tmp_path, library):
+    library[2].save(tmp_path / "c.npz")
+    back = CurveSet.load(tmp_path / "c.npz")
+    np.testing.assert_array_equal(back.values, library[2].values)
+    assert back.name == library[2].name
+
+
+def test_select():
+    lib = list(range(11))
+    assert select(lib, "1-3,11") == [0, 1, 2, 10]
+    with pytest.raises(GaitError):
+        select(lib, "0-3")
+
+
+def test_stiff_knee_preset_maps_to_periodic_curves(library):
+    space = stiff_knee()
+    assert space.size == 48 and preset("stiff_knee", phase_shift=True).size == 54
+    lo, hi = space.bounds()
+    vec = np.random.default_rng(1).uniform(lo, hi)
+    mod = space.apply(library[0], vec)
+    j = C.index("knee_angle_r")
+    np.testing.assert_allclose(mod.values[j] - library[0].values[j], np.deg2rad(vec[40:48]))
+    ends = nurbs.evaluate(*mod.curve("knee_angle_r"), np.array([0.0, 1.0 - 1e-9]))
+    for order in ends:  # value, slope and curvature meet across the seam
+        assert order[0] == pytest.approx(order[1], rel=1e-5, abs=1e-4)
+    untouched = C.index("hip_flexion_r")
+    np.testing.assert_array_equal(mod.values[untouched], library[0].values[untouched])
+    with pytest.raises(ConfigError):
+        space.apply(library[0], vec[:10])
