@@ -76,9 +76,10 @@ def cmd_data_show(args) -> int:
             raise GaitError(f"--trial {args.trial}: expected 1..{len(cycles)}")
         cycles = [cycles[args.trial - 1]]
     j = C.index("knee_angle_r")
+    angles = [i for i, n in enumerate(C.COORDINATES) if n in C.ANGLES]
     rows = [{"trial": c.info.trial, "stride_time_s": f"{c.stride_time_s:.3f}", "stride_m": f"{c.stride_length_m:.3f}",
              "speed_m_s": f"{c.speed_m_s:.3f}", "peak_knee_flexion_r_deg": f"{np.degrees(-c.values[:, j].min()):.1f}",
-             "max_closure_gap_deg": f"{np.degrees(np.abs(c.closure_mismatch[[i for i, n in enumerate(C.COORDINATES) if n in C.ANGLES]]).max()):.2f}"}
+             "max_closure_gap_deg": f"{np.degrees(np.abs(c.closure_mismatch[angles])).max():.2f}"}
             for c in cycles]
     _print_table(rows)
     if args.plot:
@@ -128,9 +129,6 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
 
 # -- stages -----------------------------------------------------------------------------------
 
@@ -150,8 +148,8 @@ def _library_cycle(k: int):
 
 
 def cmd_simulate(args) -> int:
-    from gaitpredict.sim.simulator import SimConfig, Simulator
     from gaitpredict import config as config_util
+    from gaitpredict.sim.simulator import SimConfig, Simulator
 
     cfg = config_util.override(SimConfig(), args.set)
     curves = _library_cycle(args.cycle)
@@ -376,3 +374,7 @@ def _add_stage_commands(sub) -> None:
     cb.set_defaults(func=cmd_curves_build_library)
     c.add_parser("presets", help="modification-space presets and their parameter counts").set_defaults(
         func=cmd_curves_presets)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -41,7 +41,7 @@ def test_library_reproduces_cycles(falisse_cycles, library):
 def test_fast_targets_match_exact(library):
     s = library[0]
     ph = np.random.default_rng(0).uniform(-1, 3, 500)
-    np.testing.assert_allclose(s.targets(ph), s.evaluate(ph)[0], atol=1e-8)
+    np.testing.assert_allclose(s.targets(ph), s.evaluate(ph)[0], atol=1e-6)
 
 
 def test_curveset_roundtrip(tmp_path, library):

@@ -59,20 +59,34 @@ class CurveSet:
             qd[:, j] += self.stride_length_m / period
         return q, qd
 
-    #: Samples per cycle of the tabulated fast path (Hermite error ~1e-9 rad at this density).
-    TABLE_SAMPLES = 2048
+    #: Samples per cycle of the tabulated fast path (cubic Hermite error below 1e-6 rad).
+    TABLE_SAMPLES = 512
 
     @cached_property
     def _table(self) -> tuple[np.ndarray, np.ndarray]:
         """Values and phase-derivatives of every periodic curve at k / TABLE_SAMPLES, k = 0..N."""
         n = self.TABLE_SAMPLES
-        grid = np.arange(n + 1) / n
         y = np.empty((n + 1, len(self.coordinate_names)))
         dy = np.empty_like(y)
-        for j in range(len(self.coordinate_names)):
-            y[:, j], dy[:, j], _ = nurbs.evaluate(self.positions[j], self.values[j], self.weights[j], grid)
-        y[-1], dy[-1] = y[0], dy[0]
+        self._fill_table(y, dy, range(len(self.coordinate_names)))
         return y, dy
+
+    def _fill_table(self, y: np.ndarray, dy: np.ndarray, columns) -> None:
+        n = self.TABLE_SAMPLES
+        grid = np.arange(n + 1) / n
+        for j in columns:
+            y[:, j], dy[:, j], _ = nurbs.evaluate(self.positions[j], self.values[j], self.weights[j], grid)
+            y[-1, j], dy[-1, j] = y[0, j], dy[0, j]
+
+    def derived(self, *, name: str, positions: np.ndarray, values: np.ndarray, changed: list[int]) -> CurveSet:
+        """A CurveSet with new control positions/values in rows ``changed``; reuses this set's
+        fast-path table for the other coordinates."""
+        out = CurveSet(name, self.coordinate_names, positions, values, self.weights, self.stride_time_s,
+                       self.stride_length_m)
+        y, dy = (a.copy() for a in self._table)
+        out._fill_table(y, dy, changed)
+        out.__dict__["_table"] = (y, dy)  # cached_property storage of a frozen dataclass
+        return out
 
     def targets(self, phase: np.ndarray) -> np.ndarray:
         """Fast curve positions (n x ncoord) at unwrapped ``phase``: cubic Hermite interpolation of

@@ -83,15 +83,16 @@ class ModificationSpace:
         values = curves.values.copy()
         positions = curves.positions.copy()
         k = 0
+        changed = []
         for c in self.coordinates:
             j = curves.coordinate_names.index(c.name)
+            changed.append(j)
             values[j] += self._scale(c.name) * vector[k:k + self.n_control]
             k += self.n_control
             if self.phase_shift:
                 positions[j] = positions[j] + vector[k]
                 k += 1
-        return CurveSet(name or f"{curves.name}+mod", curves.coordinate_names, positions, values, curves.weights,
-                        curves.stride_time_s, curves.stride_length_m)
+        return curves.derived(name=name or f"{curves.name}+mod", positions=positions, values=values, changed=changed)
 
 
 def stiff_knee(n_control: int = 8, *, phase_shift: bool = False) -> ModificationSpace:

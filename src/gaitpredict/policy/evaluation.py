@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from gaitpredict.curves.curveset import default_library
-
 from gaitpredict.sim.simulator import SimConfig, Simulator
 
 TRAINING = range(8)

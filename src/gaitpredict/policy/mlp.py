@@ -25,14 +25,14 @@ class NumpyPolicy:
     meta: dict
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Action(s) for obs (obs_size,) or (n x obs_size); unclipped."""
-        x = np.clip((obs - self.obs_mean) / self.obs_std, -10.0, 10.0)
+        """Action(s) for obs (obs_size,) or (n x obs_size); unclipped. Float32 layers (as trained)."""
+        x = np.clip((obs - self.obs_mean) / self.obs_std, -10.0, 10.0).astype(np.float32)
         n = len(self.weights)
         for i in range(n):
             x = x @ self.weights[i] + self.biases[i]
             if i < n - 1:
                 x = np.tanh(x)
-        return x
+        return x.astype(np.float64)
 
     def save(self, path: str | Path) -> None:
         arrays = {"obs_mean": self.obs_mean, "obs_std": self.obs_std}
@@ -50,8 +50,8 @@ class NumpyPolicy:
                     raise GaitError(f"{path}: expected a Policy .npz, found {z['__kind__']}")
                 n = sum(1 for k in z.files if k.startswith("w"))
                 return NumpyPolicy(z["obs_mean"], z["obs_std"],
-                                   tuple(z[f"w{i}"].astype(np.float64) for i in range(n)),
-                                   tuple(z[f"b{i}"].astype(np.float64) for i in range(n)),
+                                   tuple(z[f"w{i}"].astype(np.float32) for i in range(n)),
+                                   tuple(z[f"b{i}"].astype(np.float32) for i in range(n)),
                                    json.loads(str(z["__meta__"])))
         except (OSError, ValueError, KeyError) as exc:
             raise GaitError(f"{path}: cannot read policy .npz ({exc})") from None

@@ -12,7 +12,6 @@ from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.objective import knee_target_deg
 from gaitpredict.predict.run import load_config
 
-
 #: The gait cycle (0-based) that Figure 1 of the paper shows: the 13th.
 FIGURE_CYCLE = 12
 

@@ -80,6 +80,8 @@ class SearchState:
     best_objective: float
     best_summary: dict
     wall_s: float
+    #: pycma samples from numpy's global generator (seeded from its options): kept for exact resume.
+    numpy_rng: tuple = ()
 
 
 class PredictionRun:
@@ -134,6 +136,7 @@ class PredictionRun:
         return self.run_dir / "state.pkl"
 
     def save_state(self, st: SearchState) -> None:
+        st.numpy_rng = np.random.get_state()
         tmp = self.state_path.with_suffix(".tmp")
         with open(tmp, "wb") as f:
             pickle.dump(st, f)
@@ -160,10 +163,14 @@ class PredictionRun:
             if not self.state_path.is_file():
                 raise GaitError(f"{self.run_dir}: no state.pkl to resume from")
             st = self.load_state()
+            np.random.set_state(st.numpy_rng)
         else:
             self.write_run_info()
             st = SearchState(self._new_es(0, cfg.popsize), 0, cfg.popsize, 0, 0, self.x0(), float("inf"), {}, 0.0)
         csv_path = self.run_dir / "generations.csv"
+        if resume and csv_path.is_file():  # drop rows of a generation whose state was not saved
+            lines = csv_path.read_text().splitlines()[: st.generation + 1]
+            csv_path.write_text("\n".join(lines) + "\n")
         if not resume or not csv_path.is_file():
             with open(csv_path, "w", newline="") as f:
                 csv.writer(f).writerow(["generation", "restart", "evaluations", "best_objective", "gen_best",

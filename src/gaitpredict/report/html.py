@@ -27,7 +27,8 @@ SHIPPED_TRAINING_CURVE = Path(__file__).parents[1] / "policy" / "shipped" / "tra
 def _img(path: Path, alt: str) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode()
     mime = "image/gif" if str(path).endswith(".gif") else "image/png"
-    return f'<figure><img alt="{html.escape(alt)}" src="data:{mime};base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+    alt = html.escape(alt)
+    return f'<figure><img alt="{alt}" src="data:{mime};base64,{data}"><figcaption>{alt}</figcaption></figure>'
 
 
 def _table(rows: list[dict], fmt: str = "{:.2f}") -> str:
@@ -141,7 +142,8 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>gaitpredict report: {html.escape(run_dir.name)}</title>
 <style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;font-size:13px;text-align:right}}
-td:first-child,th:first-child{{text-align:left}}img{{max-width:100%}}figure{{margin:1em 0}}figcaption{{color:#555;font-size:13px}}</style>
+td:first-child,th:first-child{{text-align:left}}img{{max-width:100%}}figure{{margin:1em 0}}
+figcaption{{color:#555;font-size:13px}}</style>
 </head><body>
 <h1>Stiff-knee gait prediction</h1>
 <p>Predicted gait of the C0 subject with the right knee's flexion limited to {target:.0f} deg, by forward

@@ -27,6 +27,7 @@ from gaitpredict.model import skeleton
 from gaitpredict.sim import reference
 
 _SENS_GRF = {"r": 0, "l": 4}  # found, fx, fy, fz per foot: net force of the foot on the floor (world)
+_SENS_FALL_START = 8
 _SENS_FALL = slice(8, 14)
 _SENS_LEGS = 14
 
@@ -237,12 +238,13 @@ class Simulator:
             self.failure, self.failure_time = "diverged", i0 * self.dt
             return self.failure
         self._extend_targets(i0 + sub)
-        targets, qpos, sens, ctrl = self.targets, self.qpos_log, self.sens_log, d.ctrl
-        for i in range(i0, i0 + sub):
-            ctrl[:] = targets[i] + correction
+        block = self.targets[i0:i0 + sub] + correction
+        qpos, sens, ctrl = self.qpos_log, self.sens_log, d.ctrl
+        for k in range(sub):
+            ctrl[:] = block[k]
             mujoco.mj_step(m, d)
-            qpos[i] = d.qpos
-            sens[i] = d.sensordata
+            qpos[i0 + k] = d.qpos
+            sens[i0 + k] = d.sensordata
         self.steps = i0 + sub
         self.last_torque_sum = float(np.abs(d.actuator_force).sum())
         self.torque += self.last_torque_sum * sub * self.dt
@@ -263,10 +265,11 @@ class Simulator:
                        torque_abs_sum_nm_s=self.torque, steps=n)
 
     def run(self, curves: CurveSet, *, start_phase: float = 0.0, cycles: int = 15, policy=None,
-            max_seconds: float | None = None) -> Rollout:
+            max_seconds: float | None = None, stop_on_failure: bool = True) -> Rollout:
         """Simulate ``cycles`` gait cycles (or until failure) starting at ``start_phase``.
 
         ``policy(obs) -> action`` in [-1, 1]^23, scaled by ``max_correction_rad``; None: open loop.
+        ``stop_on_failure=False`` keeps stepping to the horizon (benchmarks), failure still recorded.
         """
         horizon = max_seconds if max_seconds is not None else (
             (cycles + 1 - start_phase % 1.0) * curves.stride_time_s + 0.5)
@@ -274,11 +277,16 @@ class Simulator:
         correction = np.zeros(23)
         obs = np.empty(self.obs_size)
         scale = self.cfg.max_correction_rad
+        first_failure = ("", 0.0)
         while not self.exhausted:
             if policy is not None:
                 correction = scale * np.clip(policy(self.observe(obs)), -1.0, 1.0)
-            if self.advance(correction) or self.tracker.cycles_completed >= cycles:
+            failed = self.advance(correction)
+            if failed and not first_failure[0]:
+                first_failure = (self.failure, self.failure_time)
+            if (failed and stop_on_failure) or self.tracker.cycles_completed >= cycles:
                 break
+        self.failure, self.failure_time = first_failure
         return self.rollout()
 
 
@@ -305,35 +313,34 @@ class GaitEvents:
 
     def update(self, rows: np.ndarray, first_step: int, data: mujoco.MjData, last_qpos: np.ndarray):
         """Process the sensor rows of one control interval; returns (failure, time) or ("", 0)."""
-        cfg = self.cfg
-        t = (first_step + 1 + np.arange(rows.shape[0])) * self.dt
+        cfg, dt = self.cfg, self.dt
+        n = rows.shape[0]
         # MuJoCo resets the state itself when accelerations blow up (mjWARN_BADQACC) or a control
         # is not finite (mjWARN_BADCTRL): both count as divergence, like NaNs or exploding speeds.
         if (not np.all(np.isfinite(last_qpos)) or np.max(np.abs(data.qvel)) > cfg.max_speed
                 or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > self._badqacc
                 or data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number > 0):
-            return "diverged", float(t[-1])
-        bad = np.flatnonzero(rows[:, _SENS_FALL].max(axis=1) > 0)
-        legs = np.flatnonzero(rows[:, _SENS_LEGS] > 0)
+            return "diverged", (first_step + n) * dt
         for side, col in _SENS_GRF.items():
-            on = -rows[:, col + 2] > cfg.contact_threshold_n
+            on = rows[:, col + 2] < -cfg.contact_threshold_n
             prev = self.in_contact[side]
-            if not on.any() and not prev:
-                continue
-            if on.all() and prev:
-                continue
+            if on.all() if prev else not on.any():
+                continue  # no change of contact within the interval
             states = np.concatenate([[prev], on])
             for k in np.flatnonzero(states[1:] != states[:-1]):
+                t = (first_step + 1 + k) * dt
                 if on[k]:
-                    if self.last_off_s[side] >= 0 and t[k] - self.last_off_s[side] >= cfg.min_swing_s:
-                        self.heel_strikes_s[side].append(float(t[k]))
+                    if self.last_off_s[side] >= 0 and t - self.last_off_s[side] >= cfg.min_swing_s:
+                        self.heel_strikes_s[side].append(t)
                 else:
-                    self.last_off_s[side] = float(t[k])
+                    self.last_off_s[side] = t
             self.in_contact[side] = bool(on[-1])
-        if bad.size or legs.size:
-            kb = bad[0] if bad.size else rows.shape[0]
-            kl = legs[0] if legs.size else rows.shape[0]
-            return ("fall", float(t[kb])) if kb <= kl else ("leg_collision", float(t[kl]))
+        if rows[:, _SENS_FALL_START:].any():
+            bad = np.flatnonzero(rows[:, _SENS_FALL].max(axis=1) > 0)
+            legs = np.flatnonzero(rows[:, _SENS_LEGS] > 0)
+            kb = bad[0] if bad.size else n
+            kl = legs[0] if legs.size else n
+            return ("fall", (first_step + 1 + kb) * dt) if kb <= kl else ("leg_collision", (first_step + 1 + kl) * dt)
         if last_qpos[1] < cfg.min_pelvis_height_m:
-            return "fall", float(t[-1])
+            return "fall", (first_step + n) * dt
         return "", 0.0

@@ -1,0 +1,100 @@
+"""Simulation speed: a 15-cycle simulation with a policy in the loop vs bare mj_step.
+
+Writes benchmarks/results/simulate.json. Run: .venv/bin/python benchmarks/simulate.py
+Figures are medians of repeated runs measured in one process (the machine is shared: compare the
+ratios, not the absolute times).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from gaitpredict.curves.curveset import default_library
+from gaitpredict.curves.modification import stiff_knee
+from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.sim.simulator import Simulator
+
+OUT = Path(__file__).parent / "results" / "simulate.json"
+REPEATS = 5
+
+
+def random_policy(seed: int = 0) -> NumpyPolicy:
+    """An MLP of the shipped size (81-256-256-23) with random weights."""
+    rng = np.random.default_rng(seed)
+    sizes = (81, 256, 256, 23)
+    ws = tuple(rng.normal(0, 1 / np.sqrt(a), (a, b)) for a, b in zip(sizes[:-1], sizes[1:]))
+    return NumpyPolicy(np.zeros(81), np.ones(81), ws, tuple(np.zeros(b) for b in sizes[1:]), {})
+
+
+_BASE = default_library()[0]
+_SIM = Simulator()
+_POLICY = random_policy()
+_SPACE = stiff_knee()
+
+
+def one_simulation(seed: int = 0) -> tuple[float, int, float]:
+    """Wall time, physics steps and simulated seconds of one 15-cycle run of a stiff-knee candidate
+    (modified curves, as in prediction; kept going after falls so every run covers 15 cycles)."""
+    lo, hi = _SPACE.bounds()
+    vec = np.random.default_rng(seed).uniform(lo, hi) * 0.1
+    t0 = time.perf_counter()
+    horizon = 15 * _BASE.stride_time_s
+    r = _SIM.run(_SPACE.apply(_BASE, vec), cycles=10**6, max_seconds=horizon, policy=_POLICY, stop_on_failure=False)
+    return time.perf_counter() - t0, r.steps, r.steps * r.dt_s
+
+
+def bare_stepping(nstep: int) -> float:
+    sim = Simulator()
+    m, d = sim.model, sim.data
+    sim.reset(_BASE, 0.0)
+    t0 = time.perf_counter()
+    for _ in range(nstep):
+        mujoco.mj_step(m, d)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    one_simulation()  # warm caches (curve tables, model)
+    runs = [one_simulation(k) for k in range(REPEATS)]
+    nstep = runs[0][1]
+    bare = [bare_stepping(nstep) for _ in range(REPEATS)]
+    wall = statistics.median(r[0] for r in runs)
+    simulated = runs[0][2]
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(one_simulation, range(2))
+        t0 = time.perf_counter()
+        pool.map(one_simulation, range(8))
+        batch_wall = time.perf_counter() - t0
+    result = {
+        "what": "15-cycle simulation of a stiff-knee candidate (modified C0-1 curves, table rebuilt) with a "
+                "random-weight 81-256-256-23 MLP policy at 31.25 Hz, physics 500 Hz, events and logging on; "
+                "bare = the same number of mj_step calls on the same model",
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
+        "repeats": REPEATS,
+        "physics_steps": nstep,
+        "simulated_s": round(simulated, 3),
+        "wall_s_median": round(wall, 4),
+        "real_time_factor": round(simulated / wall, 1),
+        "bare_mj_step_s_median": round(statistics.median(bare), 4),
+        "ratio_to_bare": round(wall / statistics.median(bare), 3),
+        "batched_2_cores": {"simulations": 8, "wall_s": round(batch_wall, 3),
+                            "simulations_per_s": round(8 / batch_wall, 2),
+                            "real_time_factor_total": round(8 * simulated / batch_wall, 1)},
+        "targets": {"real_time_factor_min": 40, "ratio_to_bare_max": 1.15},
+    }
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.policy.ppo import PPOConfig, Trainer
+from gaitpredict.policy.toy import ToyTrackingEnv
+
+
+def test_env_registered_and_steps(library):
+    env = gym.make("gaitpredict/Imitation-v0", curves=library[:2])
+    obs, info = env.reset(seed=3)
+    assert obs.shape == env.observation_space.shape and info["clip"] in (0, 1)
+    obs, r, term, trunc, info = env.step(np.zeros(23))
+    assert set(info["terms"]) == {"pose", "vel", "end", "com", "torque", "total"}
+    assert 0.0 < r <= 1.0 and not trunc
+
+
+def test_env_reference_state_initialisation_is_on_reference(library):
+    from gaitpredict.policy.env import ImitationEnv
+
+    env = ImitationEnv(library[:1])
+    env.reset(seed=0, options={"phase": 0.3, "clip": 0})
+    ref = env.refs[0].at(0.3)
+    np.testing.assert_allclose(env.sim.data.qpos[7:], ref.joints, atol=1e-3)
+
+
+def _toy_return(policy, seed=3):
+    e = ToyTrackingEnv()
+    o, _ = e.reset(seed=seed)
+    total = 0.0
+    for _ in range(200):
+        o, r, *_ = e.step(policy(o))
+        total += r
+    return total / 200
+
+
+def test_ppo_learns_toy_and_resumes(tmp_path):
+    cfg = PPOConfig(task="toy", total_steps=30_720, n_workers=1, envs_per_worker=8, rollout_steps=128, minibatch=256,
+                    hidden=(32, 32), log_std_init=-0.7, log_std_final=-1.5, learning_rate=1e-3, gamma=0.9,
+                    checkpoint_every_s=0.0)
+    run = tmp_path / "toy"
+    Trainer(cfg, run, progress=False).train()
+    half = NumpyPolicy.load(run / "policy.npz")
+    assert half.meta["samples"] == 30_720
+    # resume continues from the checkpoint to the larger budget
+    from dataclasses import replace
+
+    Trainer(replace(cfg, total_steps=61_440), run, progress=False).train(resume=True)
+    policy = NumpyPolicy.load(run / "policy.npz")
+    assert policy.meta["samples"] == 61_440
+    zero = _toy_return(lambda o: np.zeros(1))
+    learned = _toy_return(policy)
+    assert zero < 0.45 and learned > 0.9
+    lines = (run / "metrics.csv").read_text().splitlines()
+    assert lines[0].startswith("steps,iteration") and len(lines) == 1 + 60
+
+
+def test_policy_roundtrip(tmp_path):
+    rng = np.random.default_rng(0)
+    p = NumpyPolicy(rng.normal(size=5), rng.uniform(1, 2, 5), (rng.normal(size=(5, 4)), rng.normal(size=(4, 2))),
+                    (rng.normal(size=4), rng.normal(size=2)), {"a": 1})
+    p.save(tmp_path / "p.npz")
+    q = NumpyPolicy.load(tmp_path / "p.npz")
+    x = rng.normal(size=5)
+    np.testing.assert_allclose(q(x), p(x), rtol=1e-5, atol=1e-5)  # weights stored as float32
+    assert q.meta == {"a": 1}
+
+
+@pytest.mark.slow
+def test_shipped_policy_walks_the_training_cycles():
+    from gaitpredict.policy.evaluation import evaluate_policy
+    from gaitpredict.policy.mlp import shipped_policy
+
+    table = evaluate_policy(shipped_policy(), cycles=15)
+    failed = [r for r in table["rows"] if r["set"] == "train" and not r["success"]]
+    assert not failed, failed

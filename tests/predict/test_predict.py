@@ -1,0 +1,146 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from gaitpredict.parallel.executors import PoolExecutor, SerialExecutor
+from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict import objective as O
+from gaitpredict.predict.run import PredictConfig, PredictionRun
+from gaitpredict.sim.simulator import Rollout
+
+
+def _rollout(cycles=15, failure="", fail_t=0.0, knee_deg=(30.0,) * 15, steps=None, period=1.0):
+    dt = 0.002
+    per = int(period / dt)
+    n = steps or per * len(knee_deg)
+    qpos = np.zeros((n, 30))
+    j = 7 + 3  # knee_angle_r
+    strikes = []
+    for k, peak in enumerate(knee_deg):
+        a = k * per
+        qpos[a:a + per // 2, j] = -np.deg2rad(peak)
+        strikes.append((a + per) * dt)
+    return Rollout(0.0, period, dt, cycles, failure, fail_t, {"r": strikes, "l": []}, qpos[:n], np.zeros((n, 2)), 0.0, n)
+
+
+def test_failure_term_graded_by_time():
+    assert O.failure(_rollout()) == 0.0
+    early = O.failure(_rollout(cycles=1, failure="fall", fail_t=1.5, knee_deg=(30.0,), steps=750))
+    late = O.failure(_rollout(cycles=10, failure="fall", fail_t=10.5, knee_deg=(30.0,) * 10))
+    assert 0 < late < early <= 1.001
+
+
+def test_knee_term_last_ten_cycles():
+    r = _rollout(knee_deg=(60.0,) * 5 + (25.0,) * 10)
+    assert O.knee_peak(r, target_deg=20.0, last=10) == pytest.approx(5.0, abs=0.01)
+    assert O.knee_peak(_rollout(knee_deg=(18.0,) * 15), target_deg=20.0) == 0.0
+    total, terms = O.score(r, O.ObjectiveConfig())
+    assert total == pytest.approx(1000 * terms["failure"] + terms["knee_peak"])
+
+
+def test_unknown_term_is_a_config_error():
+    from gaitpredict.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown term"):
+        O.ObjectiveConfig(terms=(O.Term("knee_peek", 1.0),))
+
+
+@pytest.fixture(scope="module")
+def zero_policy(tmp_path_factory):
+    path = tmp_path_factory.mktemp("policy") / "zero.npz"
+    n_obs = 81
+    NumpyPolicy(np.zeros(n_obs), np.ones(n_obs), (np.zeros((n_obs, 8)), np.zeros((8, 23))),
+                (np.zeros(8), np.zeros(23)), {"note": "open loop"}).save(path)
+    return str(path)
+
+
+def _cfg(policy, **kw):
+    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(
+        terms=(O.Term("failure", 1000.0, (("cycles", 2.0),)), O.Term("knee_peak", 1.0, (("last", 2.0),))), cycles=2))
+    return PredictConfig(scenario=scen, popsize=6, max_generations=kw.pop("max_generations", 3), **kw)
+
+
+def test_backends_give_identical_results(zero_policy):
+    cfg = _cfg(zero_policy)
+    rng = np.random.default_rng(0)
+    run = PredictionRun(cfg, "unused")
+    tasks = [(cfg.scenario, run.to_physical(rng.uniform(0, 1, run.space.size)), 0.0) for _ in range(4)]
+    serial = SerialExecutor().map(E.evaluate_task, tasks)
+    pool = PoolExecutor(2)
+    try:
+        pooled = pool.map(E.evaluate_task, tasks)
+    finally:
+        pool.close()
+    assert serial == pooled
+
+
+@pytest.mark.slow
+def test_ray_backend_matches_serial(zero_policy):
+    pytest.importorskip("ray")
+    from gaitpredict.parallel.executors import RayExecutor
+
+    cfg = _cfg(zero_policy)
+    run = PredictionRun(cfg, "unused")
+    tasks = [(cfg.scenario, run.to_physical(np.full(run.space.size, x)), 0.0) for x in (0.2, 0.5)]
+    ray_ex = RayExecutor(workers=2)
+    try:
+        assert ray_ex.map(E.evaluate_task, tasks) == SerialExecutor().map(E.evaluate_task, tasks)
+    finally:
+        ray_ex.close()
+
+
+def test_search_finishes_and_reproduces(tmp_path, zero_policy):
+    cfg = _cfg(zero_policy, max_generations=2)
+    run = PredictionRun(cfg, tmp_path / "run")
+    st = run.search(SerialExecutor(), progress=False)
+    pred = run.finish(st)
+    assert pred["reproduced"] and pred["objective"] == pred["objective_reevaluated"]
+    assert pred["parameters"] == 48 and st.generation == 2
+    for f in ("prediction.mot", "best_rollout.npz", "generations.csv", "config.json", "state.pkl"):
+        assert (tmp_path / "run" / f).is_file()
+    assert list((tmp_path / "run" / "cma").glob("restart0_*"))
+
+
+def test_kill_and_resume_loses_at_most_one_generation(tmp_path, zero_policy):
+    """A real run killed with SIGKILL, resumed from its directory, ends where an unbroken run ends."""
+    def launch(run_dir, *extra):
+        cmd = [sys.executable, "-m", "gaitpredict.cli", "predict", "--executor", "serial", "--no-report",
+               "--no-robustness", *extra]
+        if not extra:
+            cmd += ["--run-dir", str(run_dir), "--set", f"scenario.policy={zero_policy}", "--set", "popsize=6",
+                    "--set", "max_generations=8", "--set", "scenario.objective.cycles=2"]
+        return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=os.environ | {
+            "PYTHONUNBUFFERED": "1"})
+
+    killed = tmp_path / "killed"
+    p = launch(killed)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        csv = killed / "generations.csv"
+        if csv.is_file() and len(csv.read_text().splitlines()) >= 4:  # header + 3 generations
+            break
+        time.sleep(0.05)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    done_before = len((killed / "generations.csv").read_text().splitlines()) - 1
+    import pickle
+
+    with open(killed / "state.pkl", "rb") as f:
+        saved = pickle.load(f).generation
+    assert saved >= done_before - 1  # at most one generation lost
+    assert launch(None, "--resume", str(killed)).wait() == 0
+    whole = tmp_path / "whole"
+    assert launch(whole).wait() == 0
+    a = json.loads((killed / "prediction.json").read_text())
+    b = json.loads((whole / "prediction.json").read_text())
+    assert a["generations"] == b["generations"] == 8
+    assert a["vector"] == b["vector"] and a["objective"] == b["objective"]
+    rows = (killed / "generations.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == [str(g) for g in range(1, 9)]
