@@ -16,7 +16,7 @@ def test_model_mass_dofs_actuators():
         limit = skeleton.TORQUE_LIMIT_NM[skeleton.joint_group(name)]
         np.testing.assert_allclose(m.actuator_forcerange[i], [-limit, limit])
     geoms = {m.geom(i).name for i in range(m.ngeom)}
-    assert {"heel_r", "toe_r", "ball_lat_l", "floor"} <= geoms
+    assert {"heel_lat_r", "heel_med_l", "toe_r", "ball_lat_l", "floor"} <= geoms
     for i in range(m.ngeom):  # primitive geoms only
         assert int(m.geom_type[i]) in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_SPHERE,
                                   mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_BOX)
@@ -57,5 +57,5 @@ def test_feet_touch_ground_in_mid_stance(library):
     d.qpos[:] = qpos[0]
     mujoco.mj_kinematics(m, d)
     r = skeleton.ModelConfig().foot_sphere_radius_m
-    heel = d.geom("heel_r").xpos[1] - r
+    heel = d.geom("heel_lat_r").xpos[1] - r
     assert -0.025 < heel < 0.025  # calibrated on the mean of cycles 1-8, 15-35 % of the cycle

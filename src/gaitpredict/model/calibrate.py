@@ -22,7 +22,8 @@ from gaitpredict.model import skeleton
 #: Penetration (m) of the lowest sphere point at its lowest reference pose.
 PENETRATION_M = 0.002
 
-_SPHERES = {"heel": ("heel_r", "heel_l"), "ball": ("ball_lat_r", "ball_med_r", "ball_lat_l", "ball_med_l")}
+_SPHERES = {"heel": ("heel_lat_r", "heel_med_r", "heel_lat_l", "heel_med_l"),
+            "ball": ("ball_lat_r", "ball_med_r", "ball_lat_l", "ball_med_l")}
 
 
 MID_STANCE = (0.15, 0.35)

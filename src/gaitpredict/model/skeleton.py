@@ -7,8 +7,8 @@ subject's scaled OpenSim model (Falisse et al. 2019). Simplifications, each deli
 - the knee is a pin joint about z (the subject's model has no coupled knee translation);
 - mtp, radioulnar and wrist joints are welded (toes, radius and hand ride on their parents);
 - segments are capsules, spheres and boxes; feet touch the ground only through contact spheres
-  under the heel and the ball of the foot (the toes are welded, so a toe-tip sphere would sink at
-  toe-off); heights calibrated on the C0 reference (``calibrate.calibrate_contacts``);
+  under the heel and the ball of the foot, two each (the toes are welded, so a toe-tip sphere would
+  sink at toe-off); heights calibrated on the C0 reference (``calibrate.calibrate_contacts``);
 - the pelvis hangs on a free joint; its orientation is OpenSim's body-fixed Z-X-Y sequence
   (tilt, list, rotation).
 """
@@ -127,16 +127,15 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
         ankle = B[f"talus_{side}"]["location_in_parent"]
         toes = B[f"toes_{side}"]["location_in_parent"]
         c = contacts
-        foot_geoms = (
-            f'<geom name="heel_{side}" type="sphere" pos="{_v([c["heel_x"], c["heel_y"], 0])}" size="{r_foot}" '
-            f'contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
-            f'<geom name="ball_lat_{side}" type="sphere" pos="{_v([c["ball_x"], c["ball_y"], z * c["ball_z"]])}" '
+        # Two spheres under the heel and two under the ball of the foot (lateral, medial): a support
+        # polygon about as wide as the foot, so the ankle and subtalar joints can balance sideways.
+        foot_geoms = "".join(
+            f'<geom name="{name}_{side}" type="sphere" pos="{_v([c[f"{part}_x"], c[f"{part}_y"], sgn * z * c[f"{part}_z"]])}" '
             f'size="{r_foot}" contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
-            f'<geom name="ball_med_{side}" type="sphere" pos="{_v([c["ball_x"], c["ball_y"], -z * c["ball_z"]])}" '
-            f'size="{r_foot}" contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
-            f'<geom name="sole_{side}" type="box" pos="{_v([0.09, c["heel_y"], 0])}" size="0.1 0.012 0.04" '
-            f'contype="0" conaffinity="0" material="body"/>'
-        )
+            for name, part, sgn in (("heel_lat", "heel", 1), ("heel_med", "heel", -1), ("ball_lat", "ball", 1),
+                                    ("ball_med", "ball", -1))
+        ) + (f'<geom name="sole_{side}" type="box" pos="{_v([0.09, c["heel_y"], 0])}" size="0.1 0.012 0.04" '
+             'contype="0" conaffinity="0" material="body"/>')
         return (
             f'<body name="femur_{side}" pos="{loc(f"femur_{side}")}">{_inertial(B[f"femur_{side}"])}{joints(f"femur_{side}")}'
             + _capsule(f"thigh_{side}", [0, -0.10, 0], [knee[0], knee[1] + 0.05, knee[2]], 0.045, bit, aff)
