@@ -15,11 +15,10 @@ def test_eleven_cycles_periodic_with_both_legs(falisse_cycles):
     for c in falisse_cycles:
         assert c.values.shape == (100, 29)
         assert np.all(np.isfinite(c.values))
-        # Periodic: the cubic through the samples continues smoothly across the seam.
-        wrap = np.concatenate([c.values[-3:], c.values[:3]])
-        second = np.diff(wrap, 2, axis=0)
-        inner = np.abs(np.diff(c.values, 2, axis=0)).max(axis=0)
-        assert np.all(np.abs(second).max(axis=0) <= 1.5 * inner + 1e-9)
+        # Periodic: no jump across the seam (the step from the last sample to the first is like any other).
+        wrap = np.concatenate([c.values[-2:], c.values[:2]])
+        inner = np.abs(np.diff(c.values, axis=0)).max(axis=0)
+        assert np.all(np.abs(np.diff(wrap, axis=0)).max(axis=0) <= 1.05 * inner + 1e-9)
         # Left leg rebuilt: a half-cycle shift of the right.
         np.testing.assert_array_equal(c.column("knee_angle_l"), np.roll(c.column("knee_angle_r"), -50))
         assert 1.2 < c.speed_m_s < 1.5 and 0.95 < c.stride_time_s < 1.15
@@ -45,6 +44,19 @@ def test_heading_points_along_x():
         assert c.stride_length_m == pytest.approx(1.3 * 1.1, abs=0.03)
         assert abs(c.closure_mismatch[C.index("pelvis_tz")]) < 1e-9
         np.testing.assert_allclose(c.column("pelvis_rotation"), 0.0, atol=1e-9)
+
+
+def test_closing_correction_makes_value_and_slope_periodic():
+    s = np.linspace(0, 1, 201)
+    x = np.sin(2 * np.pi * s) + 0.3 * s + 0.2 * s**2  # value and slope gaps at the seam
+    y = x - preprocess._closing_correction(s, x)
+    h = s[1]
+    slope0 = (-3 * y[0] + 4 * y[1] - y[2]) / (2 * h)
+    slope1 = (3 * y[-1] - 4 * y[-2] + y[-3]) / (2 * h)
+    assert y[-1] == pytest.approx(y[0], abs=1e-12)
+    assert slope1 == pytest.approx(slope0, abs=0.01)
+    mid = slice(60, 141)  # away from the seam only the linear drift is removed
+    np.testing.assert_allclose(y[mid], (x - (x[-1] - x[0]) * s)[mid], atol=1e-3)
 
 
 def test_closure_mismatch_reported(falisse_cycles):

@@ -64,17 +64,26 @@ def detect_right_heel_strikes(clip: ReferenceClip) -> np.ndarray:
     return np.array(strikes, dtype=int)
 
 
-def _closing_correction(s: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Smooth correction c(s) with x - c periodic in value and slope on s in [0, 1].
+#: Width (fraction of the cycle) of the slope correction at the seam.
+SEAM_WIDTH = 0.05
 
-    c(s) = d s + g (s^2 - s) / 2 with d the end-minus-start value gap and g the slope gap.
+
+def _closing_correction(s: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Smooth correction c(s) such that x - c is periodic in value and slope on s in [0, 1].
+
+    The value gap d (end minus start) is spread linearly over the cycle (drift removal); the slope
+    gap g is removed by two bumps b(s) = s exp(-s / w) at the seam only, so peaks mid-cycle
+    keep their measured values: c(s) = d s - g/2 (b(s) + b(1 - s)).
     """
     h0, h1 = s[1] - s[0], s[-1] - s[-2]
     slope0 = (-3 * x[0] + 4 * x[1] - x[2]) / (2 * h0)
     slope1 = (3 * x[-1] - 4 * x[-2] + x[-3]) / (2 * h1)
     d = x[-1] - x[0]
+    w = SEAM_WIDTH
+    bump = lambda u: u * np.exp(-u / w)  # noqa: E731  b(0) = 0, b'(0) = 1, negligible beyond 5 w
+    # the linear term has equal slopes at both ends, so only the measured slope gap remains
     g = slope1 - slope0
-    return d * s + g * (s**2 - s) / 2
+    return d * s - 0.5 * g * (bump(s) + bump(1.0 - s))
 
 
 def _set_heading(cols: dict[str, np.ndarray]) -> float:
