@@ -229,6 +229,10 @@ def cmd_predict(args) -> int:
         if (run_dir / "state.pkl").exists():
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir}")
     args.executor = args.executor or cfg.executor
+    from gaitpredict.predict.evaluate import load_policy, load_reference
+
+    load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
+    load_policy(cfg.scenario.policy)
     run = R.PredictionRun(cfg, run_dir)
     print(f"run directory: {run_dir}  ({run.space.size} parameters, executor {args.executor})")
     ex = _executor(args)

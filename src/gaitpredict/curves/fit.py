@@ -69,7 +69,10 @@ def _unpack(z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
 def placement_cost(positions, weights, phase, y, cfg: FitConfig) -> tuple[float, np.ndarray, dict[str, float]]:
     """Cost of a placement, with the values solved by least squares; returns (cost, values, terms)."""
     k = positions.shape[0]
-    B = nurbs.rational_design(positions, weights, phase)
+    with np.errstate(all="ignore"):
+        B = nurbs.rational_design(positions, weights, phase)
+    if not np.all(np.isfinite(B)):  # a degenerate placement (e.g. coincident points): reject it
+        return float("inf"), np.zeros(k), {"residual": float("inf")}
     values = np.linalg.lstsq(B, y, rcond=None)[0]
     scale = max(float(np.ptp(y)), 1e-9)
     residual = float(np.sum(((B @ values - y) / scale) ** 2))

@@ -33,7 +33,7 @@ class PPOConfig:
     #: 1-based C0 cycles to train on.
     clips: str = "1-8"
     seed: int = 1
-    total_steps: int = 5_000_000
+    total_steps: int = 12_000_000
     n_workers: int = 2
     envs_per_worker: int = 16
     #: Policy steps per environment per iteration (batch = n_workers * envs_per_worker * this).
@@ -41,16 +41,16 @@ class PPOConfig:
     gamma: float = 0.95
     gae_lambda: float = 0.95
     clip: float = 0.2
-    learning_rate: float = 3e-4
+    learning_rate: float = 1.5e-4
     epochs: int = 5
     minibatch: int = 1024
     value_coef: float = 0.5
     max_grad_norm: float = 1.0
     hidden: tuple[int, ...] = (256, 256)
     #: Initial log standard deviation of the action noise (actions in [-1, 1]).
-    log_std_init: float = -1.0
+    log_std_init: float = -1.2
     #: Final log std, reached linearly at total_steps (noise annealing).
-    log_std_final: float = -1.6
+    log_std_final: float = -1.8
     checkpoint_every_s: float = 120.0
     torch_threads: int = 1
 
@@ -264,6 +264,12 @@ class Trainer:
             from tqdm import tqdm
 
             bar = tqdm(total=cfg.total_steps, initial=self.steps, unit="step", dynamic_ncols=True)
+        try:  # TensorBoard when installed; the CSV is always written
+            from torch.utils.tensorboard import SummaryWriter
+
+            tb = SummaryWriter(str(self.run_dir / "tensorboard"))
+        except ImportError:
+            tb = None
         n, T = envs.n, cfg.rollout_steps
         ep_return = np.zeros(n)
         recent_returns, recent_len, recent_cycles = [], [], []
@@ -363,6 +369,11 @@ class Trainer:
                                  round(np.mean(vls), 5), round(np.mean(kls), 6), round(np.mean(clipfracs), 4),
                                  round(float(np.log(std)), 4), round(t_collect, 3), round(t_update, 3)])
                 mfile.flush()
+                if tb is not None:
+                    for key, val in (("charts/episode_return", mean_ret), ("charts/episode_length_s", mean_len),
+                                     ("losses/approx_kl", float(np.mean(kls))), ("losses/clipfrac", float(np.mean(clipfracs))),
+                                     ("losses/value", float(np.mean(vls)))):
+                        tb.add_scalar(key, val, self.steps)
                 if bar is not None:
                     bar.update(B)
                     bar.set_postfix(ret=f"{mean_ret:.2f}", len_s=f"{mean_len:.2f}", cyc=f"{mean_cyc:.1f}",
@@ -373,6 +384,8 @@ class Trainer:
         finally:
             envs.close()
             mfile.close()
+            if tb is not None:
+                tb.close()
             if bar is not None:
                 bar.close()
         self.save_checkpoint()

@@ -1,0 +1,54 @@
+import json
+
+import numpy as np
+import pytest
+
+from gaitpredict.cli import main
+from gaitpredict.policy.mlp import NumpyPolicy
+
+
+def test_simulate_json(capsys):
+    assert main(["simulate", "--cycle", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cycle"] == "C0-2" and out["failure"] in ("fall", "leg_collision")
+
+
+def test_simulate_video(tmp_path, capsys):
+    assert main(["simulate", "--cycle", "1", "--cycles", "1", "--video", str(tmp_path / "v.mp4")]) == 0
+    assert (tmp_path / "v.mp4").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["simulate", "--set", "control_substep=4"], "did you mean 'control_substeps'"),
+    (["simulate", "--set", "max_correction_rad=abc"], "expected float"),
+    (["simulate", "--cycle", "12"], "expected 1..11"),
+    (["predict", "--set", "scenario.reference=C0-99", "--executor", "serial"], "not a library cycle"),
+    (["predict", "--resume", "/nonexistent/run"], "not a prediction run"),
+    (["evaluate-policy", "/nonexistent.npz"], "cannot read policy"),
+    (["train", "--resume", "/nonexistent"], "not a training run"),
+])
+def test_bad_input_is_one_line_and_nonzero(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and err.count("\n") == 0
+
+
+def test_presets(capsys):
+    assert main(["curves", "presets"]) == 0
+    assert "stiff_knee: 48 parameters" in capsys.readouterr().out
+
+
+def test_data_show_plot(falisse_cache, tmp_path, capsys):
+    assert main(["data", "show", "falisse2019", "--trial", "3", "--plot", str(tmp_path / "c.png")]) == 0
+    out = capsys.readouterr().out
+    assert "C0-3" in out and (tmp_path / "c.png").stat().st_size > 10_000
+
+
+def test_evaluate_policy_table(tmp_path, capsys):
+    path = tmp_path / "zero.npz"
+    NumpyPolicy(np.zeros(81), np.ones(81), (np.zeros((81, 4)), np.zeros((4, 23))), (np.zeros(4), np.zeros(23)),
+                {}).save(path)
+    assert main(["evaluate-policy", str(path), "--cycles", "2", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert len(table["rows"]) == 11 and table["train_total"] == 8
+    assert table["train_success"] == 0  # open loop walks no cycle (docs/simulator.md)
