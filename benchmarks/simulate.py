@@ -28,11 +28,12 @@ REPEATS = 5
 
 
 def random_policy(seed: int = 0) -> NumpyPolicy:
-    """An MLP of the shipped size (81-256-256-23) with random weights."""
+    """An MLP of the shipped size (85-256-256-23) with random weights."""
     rng = np.random.default_rng(seed)
-    sizes = (81, 256, 256, 23)
+    n = Simulator().obs_size
+    sizes = (n, 256, 256, 23)
     ws = tuple(rng.normal(0, 1 / np.sqrt(a), (a, b)) for a, b in zip(sizes[:-1], sizes[1:]))
-    return NumpyPolicy(np.zeros(81), np.ones(81), ws, tuple(np.zeros(b) for b in sizes[1:]), {})
+    return NumpyPolicy(np.zeros(n), np.ones(n), ws, tuple(np.zeros(b) for b in sizes[1:]), {})
 
 
 _BASE = default_library()[0]
@@ -76,7 +77,7 @@ def main() -> None:
         batch_wall = time.perf_counter() - t0
     result = {
         "what": "15-cycle simulation of a stiff-knee candidate (modified C0-1 curves, table rebuilt) with a "
-                "random-weight 81-256-256-23 MLP policy at 31.25 Hz, physics 500 Hz, events and logging on; "
+                "random-weight 85-256-256-23 MLP policy at 31.25 Hz, physics 500 Hz, events and logging on; "
                 "bare = the same number of mj_step calls on the same model",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
         "repeats": REPEATS,

@@ -30,3 +30,16 @@ def library():
     from gaitpredict.curves.curveset import default_library
 
     return default_library()
+
+
+def write_zero_policy(path) -> str:
+    """A policy that always outputs zero correction (open loop), of the simulator's input size."""
+    import numpy as np
+
+    from gaitpredict.policy.mlp import NumpyPolicy
+    from gaitpredict.sim.simulator import Simulator
+
+    n = Simulator().obs_size
+    NumpyPolicy(np.zeros(n), np.ones(n), (np.zeros((n, 4)), np.zeros((4, 23))), (np.zeros(4), np.zeros(23)),
+                {"note": "open loop"}).save(path)
+    return str(path)

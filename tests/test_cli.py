@@ -1,10 +1,9 @@
 import json
 
-import numpy as np
 import pytest
 
 from gaitpredict.cli import main
-from gaitpredict.policy.mlp import NumpyPolicy
+from tests.conftest import write_zero_policy
 
 
 def test_simulate_json(capsys):
@@ -45,10 +44,8 @@ def test_data_show_plot(falisse_cache, tmp_path, capsys):
 
 
 def test_evaluate_policy_table(tmp_path, capsys):
-    path = tmp_path / "zero.npz"
-    NumpyPolicy(np.zeros(81), np.ones(81), (np.zeros((81, 4)), np.zeros((4, 23))), (np.zeros(4), np.zeros(23)),
-                {}).save(path)
-    assert main(["evaluate-policy", str(path), "--cycles", "2", "--json"]) == 0
+    path = write_zero_policy(tmp_path / "zero.npz")
+    assert main(["evaluate-policy", path, "--cycles", "2", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert len(table["rows"]) == 11 and table["train_total"] == 8
     assert table["train_success"] == 0  # open loop walks no cycle (docs/simulator.md)

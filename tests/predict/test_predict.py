@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from gaitpredict.parallel.executors import PoolExecutor, SerialExecutor
-from gaitpredict.policy.mlp import NumpyPolicy
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.run import PredictConfig, PredictionRun
 from gaitpredict.sim.simulator import Rollout
+from tests.conftest import write_zero_policy
 
 
 def _rollout(cycles=15, failure="", fail_t=0.0, knee_deg=(30.0,) * 15, steps=None, period=1.0):
@@ -54,11 +54,7 @@ def test_unknown_term_is_a_config_error():
 
 @pytest.fixture(scope="module")
 def zero_policy(tmp_path_factory):
-    path = tmp_path_factory.mktemp("policy") / "zero.npz"
-    n_obs = 81
-    NumpyPolicy(np.zeros(n_obs), np.ones(n_obs), (np.zeros((n_obs, 8)), np.zeros((8, 23))),
-                (np.zeros(8), np.zeros(23)), {"note": "open loop"}).save(path)
-    return str(path)
+    return write_zero_policy(tmp_path_factory.mktemp("policy") / "zero.npz")
 
 
 def _cfg(policy, **kw):

@@ -2,16 +2,15 @@
 
 import shutil
 
-import numpy as np
 import pytest
 
 from gaitpredict.parallel.executors import SerialExecutor
-from gaitpredict.policy.mlp import NumpyPolicy
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.robustness import robustness
 from gaitpredict.predict.run import PredictConfig, PredictionRun
 from gaitpredict.report.html import write_report
+from tests.conftest import write_zero_policy
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -19,10 +18,8 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
-    policy = root / "zero.npz"
-    NumpyPolicy(np.zeros(81), np.ones(81), (np.zeros((81, 8)), np.zeros((8, 23))), (np.zeros(8), np.zeros(23)),
-                {}).save(policy)
-    scen = E.ScenarioConfig(policy=str(policy), objective=O.ObjectiveConfig(cycles=2))
+    policy = write_zero_policy(root / "zero.npz")
+    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(cycles=2))
     cfg = PredictConfig(scenario=scen, popsize=4, max_generations=1)
     run = PredictionRun(cfg, root / "run")
     run.finish(run.search(SerialExecutor(), progress=False))

@@ -20,11 +20,14 @@ def test_bit_identical_runs(library):
 
 
 def test_fall_detected(sim, library):
-    collapse = np.zeros(23)
-    for name in ("knee_angle_r", "knee_angle_l"):
-        collapse[C.ACTUATED.index(name)] = -1.0
+    collapse = np.zeros(23)  # knees bent, hips extended: the skeleton sits down
+    for side in "rl":
+        collapse[C.ACTUATED.index(f"knee_angle_{side}")] = -1.0
+        collapse[C.ACTUATED.index(f"hip_flexion_{side}")] = -1.0
     r = sim.run(library[0], policy=lambda o: collapse)
     assert r.failure == "fall" and 0 < r.failure_time_s < 3.0
+    low = Simulator(SimConfig(min_pelvis_height_m=0.95)).run(library[0])  # the pelvis-height rule
+    assert low.failure == "fall" and low.failure_time_s < 0.1
 
 
 def test_leg_collision_detected(sim, library):

@@ -81,8 +81,8 @@ def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
     total, terms = O.score(r, cfg.objective)
     knee = r.peak_knee_flexion_deg("r")
     return {"objective": total, "terms": terms, "cycles": r.cycles_completed, "success": bool(r.success),
-            "failure": r.failure, "failure_time_s": r.failure_time_s,
-            "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else float("nan")}
+            "failure": r.failure, "failure_time_s": float(r.failure_time_s),
+            "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None}
 
 
 def evaluate_task(task: tuple) -> dict:
@@ -97,7 +97,7 @@ def evaluate_task(task: tuple) -> dict:
     except (ValueError, FloatingPointError) as exc:  # a numerically broken candidate scores as a failure
         return {"objective": float(sum(t.weight for t in cfg.objective.terms if t.name == "failure")) * 1.001,
                 "terms": {}, "cycles": 0, "success": False, "failure": f"diverged ({exc})", "failure_time_s": 0.0,
-                "knee_peak_last10_deg": float("nan")}
+                "knee_peak_last10_deg": None}
     out = summarise(r, cfg)
     if keep is not None:
         from gaitpredict.predict.compensation import cycle_coordinates

@@ -217,8 +217,9 @@ class PredictionRun:
                 self.save_state(st)
                 if bar is not None:
                     bar.update(1)
+                    knee = st.best_summary["phases"][0]["knee_peak_last10_deg"]
                     bar.set_postfix(best=f"{st.best_objective:.3f}", success=f"{100 * success:.0f}%",
-                                    knee=f"{st.best_summary['phases'][0]['knee_peak_last10_deg']:.1f}deg")
+                                    knee="-" if knee is None else f"{knee:.1f}deg")
         finally:
             if bar is not None:
                 bar.close()

@@ -25,6 +25,18 @@ def reference_qpos_qvel(model: mujoco.MjModel, curves: CurveSet, phase: np.ndarr
     return qpos, skeleton.qvel_from_qpos(model, qa, qb, 2 * _FD_S)
 
 
+def pelvis_up_heading(euler_zxy: np.ndarray) -> np.ndarray:
+    """Pelvis up-axis (n x 3) in the pelvis heading frame, from (tilt, list, rotation) (n x 3), rad."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_euler("ZXY", euler_zxy).as_matrix()
+    yaw = np.arctan2(-R[:, 2, 0], R[:, 0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    up = R[:, :, 1]
+    # world -> heading: rotate by -yaw about y (as simulator.heading_frame_quat)
+    return np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
+
+
 def joint_targets(curves: CurveSet, phase: np.ndarray) -> np.ndarray:
     """SPD targets of the 23 actuated joints (n x 23), rad, at unwrapped ``phase`` (n,)."""
     return curves.targets(np.asarray(phase, dtype=float))[:, 6:]

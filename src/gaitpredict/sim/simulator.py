@@ -153,7 +153,7 @@ class Simulator:
         self.model = skeleton.load_model(cfg.model)
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
-        self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2
+        self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
@@ -164,9 +164,12 @@ class Simulator:
         self.data.qvel[:] = qvel[0]
         mujoco.mj_forward(self.model, self.data)
 
-    def observation(self, ref_q: np.ndarray, phase: float, out: np.ndarray | None = None) -> np.ndarray:
-        """Observation: joint angles, speeds, error to the reference targets, pelvis height,
-        gravity direction / linear / angular velocity in the heading frame, phase (sin, cos)."""
+    def observation(self, ref_q: np.ndarray, phase: float, out: np.ndarray | None = None,
+                    ref_pelvis: np.ndarray | None = None) -> np.ndarray:
+        """Observation (85,): joint angles, speeds, error to the reference targets, pelvis height,
+        pelvis up-axis / linear / angular velocity in the heading frame, phase (sin, cos), and the
+        error to the reference pelvis (up-axis in its heading frame, height): the pelvis is not
+        actuated, so this is how modified pelvis curves reach the controller."""
         d = self.data
         o = np.empty(self.obs_size) if out is None else out
         q = d.qpos[7:]
@@ -181,6 +184,11 @@ class Simulator:
         o[76:79] = 0.2 * (R @ d.qvel[3:6])  # angular velocity, world frame (free joint qvel is local)
         o[79] = math.sin(2 * math.pi * phase)
         o[80] = math.cos(2 * math.pi * phase)
+        if ref_pelvis is None:
+            o[81:85] = 0.0
+        else:
+            o[81:84] = ref_pelvis[0:3] - o[70:73]
+            o[84] = ref_pelvis[3] - o[69]
         return o
 
     # -- the run ------------------------------------------------------------------------------
@@ -195,6 +203,7 @@ class Simulator:
         # Target at the start of every step, filled in blocks as the run advances (runs that fall
         # early never pay for the rest).
         self.targets = np.empty((nstep + 1, 23))
+        self.ref_pelvis = np.empty((nstep + 1, 4))  # reference pelvis up-axis (heading frame), height
         self._targets_ready = 0
         self._extend_targets(1)
         self.reset(curves, start_phase)
@@ -222,12 +231,15 @@ class Simulator:
             return
         a = self._targets_ready
         b = min(max(upto, a + self._TARGET_BLOCK), self.targets.shape[0])
-        self.targets[a:b] = reference.joint_targets(self.curves, self.phases[a:b])
+        q = self.curves.targets(self.phases[a:b])
+        self.targets[a:b] = q[:, 6:]
+        self.ref_pelvis[a:b, 0:3] = reference.pelvis_up_heading(q[:, 0:3])
+        self.ref_pelvis[a:b, 3] = q[:, 4]
         self._targets_ready = b
 
     def observe(self, out: np.ndarray | None = None) -> np.ndarray:
         self._extend_targets(self.steps + 1)
-        return self.observation(self.targets[self.steps], self.phase % 1.0, out)
+        return self.observation(self.targets[self.steps], self.phase % 1.0, out, self.ref_pelvis[self.steps])
 
     def advance(self, correction: np.ndarray) -> str:
         """Run one control interval with a joint-target ``correction`` (23,) in rad; returns the
