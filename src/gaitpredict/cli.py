@@ -273,9 +273,11 @@ def cmd_robustness(args) -> int:
 
 
 def cmd_report(args) -> int:
+    from gaitpredict.predict.compensation import gait_cycle_samples
     from gaitpredict.report.html import write_report
 
-    print(write_report(Path(args.run), video=not args.no_video))
+    c1 = [gait_cycle_samples(c) for f in args.c1 for c in _load_cycles(f)]
+    print(write_report(Path(args.run), video=not args.no_video, c1_cycles=c1))
     return 0
 
 
@@ -364,6 +366,8 @@ def _add_stage_commands(sub) -> None:
     rp = sub.add_parser("report", help="HTML report of a prediction run")
     rp.add_argument("run")
     rp.add_argument("--no-video", action="store_true")
+    rp.add_argument("--c1", nargs="*", default=[], metavar="FILE",
+                    help="measured trials of the braced condition (.mot/.sto/.csv), drawn in blue")
     rp.set_defaults(func=cmd_report)
 
     c = sub.add_parser("curves", help="NURBS curves: fit report, built-in library, presets").add_subparsers(

@@ -27,9 +27,12 @@ def finished_run(tmp_path_factory):
     return root / "run"
 
 
-def test_report_written_with_figures_and_video(finished_run):
-    out = write_report(finished_run)
+def test_report_written_with_figures_and_video(finished_run, library):
+    from gaitpredict.predict.compensation import reference_cycle
+
+    out = write_report(finished_run, c1_cycles=[reference_cycle(library[5])])  # stands in for a C1 trial
     html = out.read_text()
+    assert "blue C1" in html
     for part in ("Summary", "Figure 1", "What emerged", "video.webm", "prediction.mot", "robustness"):
         assert part in html
     assert (finished_run / "video.webm").stat().st_size > 1000

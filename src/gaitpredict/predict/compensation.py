@@ -27,6 +27,17 @@ def cycle_coordinates(rollout, index: int) -> np.ndarray | None:
     return out
 
 
+def gait_cycle_samples(cycle) -> np.ndarray:
+    """A ``GaitCycle`` as (101 x 29) over 0..100 % (periodic wrap), pelvis_tx from 0."""
+    n = cycle.values.shape[0]
+    ext = np.concatenate([cycle.values, cycle.values[:1]])
+    s = np.arange(n + 1) / n
+    grid = np.linspace(0.0, 1.0, CYCLE_SAMPLES)
+    out = np.stack([np.interp(grid, s, ext[:, j]) for j in range(ext.shape[1])], axis=1)
+    out[:, 3] = cycle.stride_length_m * grid + out[:, 3] - out[0, 3]
+    return out
+
+
 def reference_cycle(curves) -> np.ndarray:
     """The reference CurveSet as (101 x 29) over one cycle, pelvis_tx from 0."""
     q = curves.targets(np.linspace(0.0, 1.0, CYCLE_SAMPLES))

@@ -75,8 +75,8 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
                                                      if n not in [c.name for c in space.coordinates]]
     figures = [(plots.plot_figure1(ref_cycle, preds, names, fig_dir / "figure1.png",
                                    c1=[c for c in c1_cycles], knee_target_deg=target,
-                                   cycle_label=f"{k13 + 1}th" if k13 >= 0 else "first"),
-                "Figure 1: joint angles during the 13th gait cycle; green C0 reference, red every successful "
+                                   cycle_label=_ordinal(k13 + 1) if k13 >= 0 else "first"),
+                f"Figure 1: joint angles during the {_ordinal(k13 + 1)} gait cycle; green C0 reference, red every successful "
                 "robustness prediction" + (", blue C1" if c1_cycles else ""))]
     figures.append((plots.plot_convergence(run_dir / "generations.csv", fig_dir / "convergence.png"),
                     "CMA-ES convergence: best and median objective per generation, and each term"))
@@ -152,7 +152,7 @@ balance policy. Angles in degrees, gait2392 sign conventions (knee flexion negat
 <h2>Summary</h2>{_table(summary)}
 <h2>Plots</h2>{"".join(_img(p, cap) for p, cap in figures)}
 {video_html}
-<h2>What emerged: changes vs C0 ({k13 + 1}th cycle of the best prediction)</h2>{_table(comp)}
+<h2>What emerged: changes vs C0 ({_ordinal(k13 + 1)} cycle of the best prediction)</h2>{_table(comp)}
 <h2>Files</h2><ul><li><a href="prediction.mot">prediction.mot</a> (OpenSim, degrees)</li>
 <li><a href="reference.mot">reference.mot</a></li><li><a href="prediction.csv">prediction.csv</a></li>
 <li><a href="config.json">config.json</a></li><li><a href="generations.csv">generations.csv</a></li></ul>
@@ -160,6 +160,10 @@ balance policy. Angles in degrees, gait2392 sign conventions (knee flexion negat
     out = run_dir / "report.html"
     out.write_text(body)
     return out
+
+
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
 
 
 def _reference_qpos(reference: CurveSet, rollout: Rollout) -> np.ndarray:
