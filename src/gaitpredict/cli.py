@@ -284,7 +284,12 @@ def cmd_report(args) -> int:
 def cmd_curves_fit(args) -> int:
     from gaitpredict.curves.report import fit_report
 
-    summary = fit_report(_load_cycles(args.name), Path(args.report), ks=tuple(args.k_sweep))
+    library = None
+    if args.name == "falisse2019" and not args.refit:
+        from gaitpredict.curves.curveset import default_library
+
+        library = default_library()
+    summary = fit_report(_load_cycles(args.name), Path(args.report), ks=tuple(args.k_sweep), library=library)
     _print_table(summary["table"])
     print(f"report: {args.report}")
     return 0
@@ -376,6 +381,7 @@ def _add_stage_commands(sub) -> None:
     cf.add_argument("name", help="dataset name (falisse2019) or a data file")
     cf.add_argument("--report", required=True, metavar="DIR")
     cf.add_argument("--k-sweep", type=int, nargs="*", default=[4, 6, 8, 12, 16, 24])
+    cf.add_argument("--refit", action="store_true", help="fit every cycle again instead of measuring the library")
     cf.set_defaults(func=cmd_curves_fit)
     cb = c.add_parser("build-library", help="regenerate the built-in reference library (needs falisse2019)")
     cb.add_argument("--out", default=None)

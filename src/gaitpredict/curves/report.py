@@ -20,8 +20,11 @@ from gaitpredict import coordinates as C
 from gaitpredict.curves import fit, nurbs
 
 
-def _errors_deg(cycle, k: int, cfg: fit.FitConfig) -> dict:
-    """Worst and mean absolute error per coordinate (deg; mm for translations) of both methods."""
+def _errors_deg(cycle, k: int, cfg: fit.FitConfig, curves=None) -> dict:
+    """Worst and mean absolute error per coordinate (deg; mm for translations) of both methods.
+
+    ``curves``: an existing optimal fit of this cycle (the built-in library) to measure instead of
+    fitting again."""
     phase = cycle.phase
     out = {"trial": cycle.info.trial, "k": k, "optimal": {}, "lsq": {}, "seconds": []}
     for j, name in enumerate(C.COORDINATES):
@@ -29,11 +32,15 @@ def _errors_deg(cycle, k: int, cfg: fit.FitConfig) -> dict:
         scale = 1000.0 if name in C.TRANSLATIONS else 180.0 / np.pi
         v = fit.least_squares_uniform(phase, y, k)
         e_lsq = np.abs(nurbs.uniform_design(k, phase) @ v - y) * scale
-        f = fit.fit_curve(phase, y, replace(cfg, n_control=k))
-        e_opt = np.abs(nurbs.evaluate(f.positions, f.values, f.weights, phase)[0] - y) * scale
+        if curves is None:
+            f = fit.fit_curve(phase, y, replace(cfg, n_control=k))
+            p, vals, w = f.positions, f.values, f.weights
+            out["seconds"].append(f.seconds)
+        else:
+            p, vals, w = curves.positions[j], curves.values[j], curves.weights[j]
+        e_opt = np.abs(nurbs.evaluate(p, vals, w, phase)[0] - y) * scale
         out["lsq"][name] = (float(e_lsq.max()), float(e_lsq.mean()))
         out["optimal"][name] = (float(e_opt.max()), float(e_opt.mean()))
-        out["seconds"].append(f.seconds)
     return out
 
 
@@ -42,20 +49,29 @@ def _job(args):
 
 
 def fit_report(cycles, out_dir: Path, *, ks=(4, 6, 8, 12, 16, 24), cfg: fit.FitConfig = fit.FitConfig(),
-               sweep_cycle: int = 0) -> dict:
-    """All cycles at K = cfg.n_control, and an error-vs-K sweep on one cycle."""
+               sweep_cycle: int = 0, library=None) -> dict:
+    """All cycles at K = cfg.n_control, and an error-vs-K sweep on one cycle.
+
+    ``library``: CurveSets already fitted to these cycles with ``cfg`` (the built-in library): their
+    errors are measured as they are, and only the sweep cycle is fitted again (for the timing)."""
     from gaitpredict.model.calibrate import ground_aligned
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cycles = [ground_aligned(c) for c in cycles]
     t0 = time.perf_counter()
-    jobs = [(c, cfg.n_control, cfg) for c in cycles] + [(cycles[sweep_cycle], k, cfg) for k in ks
-                                                         if k != cfg.n_control]
+    if library is not None:
+        main_jobs = [(c, cfg.n_control, cfg, s) for c, s in zip(cycles, library)]
+        sweep_ks = list(ks)
+    else:
+        main_jobs = [(c, cfg.n_control, cfg) for c in cycles]
+        sweep_ks = [k for k in ks if k != cfg.n_control]
+    jobs = main_jobs + [(cycles[sweep_cycle], k, cfg) for k in sweep_ks]
     with mp.get_context("spawn").Pool(os.cpu_count() or 1) as pool:
         results = pool.map(_job, jobs)
     main = results[:len(cycles)]
     sweep = {cfg.n_control: main[sweep_cycle]} | {r["k"]: r for r in results[len(cycles):]}
+    timed = [r for r in results if r["seconds"]]
     angles = [n for n in C.COORDINATES if n in C.ANGLES]
     table = []
     for name in C.COORDINATES:
@@ -66,9 +82,10 @@ def fit_report(cycles, out_dir: Path, *, ks=(4, 6, 8, 12, 16, 24), cfg: fit.FitC
             "optimal_mean": f"{np.mean([r['optimal'][name][1] for r in main]):.4f}",
             "lsq_worst": f"{max(r['lsq'][name][0] for r in main):.4f}",
             "lsq_mean": f"{np.mean([r['lsq'][name][1] for r in main]):.4f}"})
-    seconds = [s for r in main for s in r["seconds"]]
+    seconds = [s for r in timed if r["k"] == cfg.n_control for s in r["seconds"]]
     summary = {
         "cycles": [c.info.trial for c in cycles], "n_control": cfg.n_control, "fit_config": cfg.__dict__,
+        "optimal_fits_from": "built-in library" if library is not None else "fitted here",
         "angles_optimal_worst_deg": max(r["optimal"][n][0] for r in main for n in angles),
         "angles_optimal_mean_deg": float(np.mean([r["optimal"][n][1] for r in main for n in angles])),
         "angles_lsq_worst_deg": max(r["lsq"][n][0] for r in main for n in angles),

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from gaitpredict.curves.curveset import CurveSet
@@ -45,6 +46,7 @@ class ImitationEnv(gym.Env):
         self.sim = Simulator(cfg.sim)
         self.refs = [R.ReferenceFeatures(self.sim.model, c) for c in curves]
         self.torque_norm = R.torque_norm(self.sim.model)
+        self.ee_ids = R.end_effector_ids(self.sim.model)
         n = self.sim.obs_size
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (23,), np.float64)
@@ -65,11 +67,9 @@ class ImitationEnv(gym.Env):
         failure = sim.advance(self.cfg.sim.max_correction_rad * a)
         d = sim.data
         # mj_step leaves kinematics of the previous substep; recompute for this state's features.
-        import mujoco
-
         mujoco.mj_kinematics(sim.model, d)
         mujoco.mj_comPos(sim.model, d)
-        f = R.features(sim.model, d, heading_frame_quat(d.qpos[3:7]))
+        f = R.features(d, heading_frame_quat(d.qpos[3:7]), self.ee_ids)
         t = R.terms(f, self.refs[self.clip_index].at(sim.phase), sim.last_torque_sum, self.torque_norm,
                     self.cfg.reward)
         terminated = failure in ("fall", "leg_collision", "diverged", "stalled")

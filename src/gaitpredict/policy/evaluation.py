@@ -35,6 +35,3 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
     held = [r for r in rows if r["set"] != "train"]
     return {"rows": rows, "cycles": cycles, "train_success": sum(r["success"] for r in train), "train_total": len(train),
             "heldout_success": sum(r["success"] for r in held), "heldout_total": len(held)}
-
-
-

@@ -44,17 +44,14 @@ class Features:
     com: np.ndarray  # (4,) COM height (m) and COM velocity in the heading frame (m/s)
 
 
-def _end_effector_ids(model: mujoco.MjModel) -> np.ndarray:
-    ids = getattr(model, "_gp_ee_ids", None)
-    if ids is None:
-        ids = np.array([model.body(n).id for n in END_EFFECTORS])
-    return ids
+def end_effector_ids(model: mujoco.MjModel) -> np.ndarray:
+    """Body ids of ``END_EFFECTORS``."""
+    return np.array([model.body(n).id for n in END_EFFECTORS])
 
 
-def features(model: mujoco.MjModel, data: mujoco.MjData, heading: np.ndarray) -> Features:
+def features(data: mujoco.MjData, heading: np.ndarray, ee_ids: np.ndarray) -> Features:
     """Features of the current state; ``data`` must have kinematics and COM computed."""
-    ids = _end_effector_ids(model)
-    ee = (data.xpos[ids] - data.xpos[1]) @ heading.T
+    ee = (data.xpos[ee_ids] - data.xpos[1]) @ heading.T
     com = data.subtree_com[1]
     com_v = heading @ data.qvel[0:3]
     return Features(data.qpos[7:].copy(), data.qvel[6:].copy(), data.xmat[1].reshape(3, 3)[:, 1].copy(), ee,
@@ -91,11 +88,12 @@ class ReferenceFeatures:
         grid = np.arange(FEATURE_SAMPLES + 1) / FEATURE_SAMPLES
         qpos, qvel = reference.reference_qpos_qvel(model, curves, grid)
         rows = []
+        ids = end_effector_ids(model)
         for k in range(grid.shape[0]):
             data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
-            f = features(model, data, heading_frame_quat(data.qpos[3:7]))
+            f = features(data, heading_frame_quat(data.qpos[3:7]), ids)
             rows.append(np.concatenate([f.joints, f.joint_vel, f.pelvis_up, f.end_effectors.ravel(), f.com]))
         self.table = np.array(rows)
 

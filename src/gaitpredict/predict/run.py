@@ -21,6 +21,7 @@ import numpy as np
 
 from gaitpredict import config as config_util
 from gaitpredict.errors import GaitError
+from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.objective import knee_target_deg
 
@@ -228,7 +229,7 @@ class PredictionRun:
     def finish(self, st: SearchState) -> dict:
         """Re-simulate the best candidate here, check it reproduces, save the prediction."""
         vector = self.to_physical(st.best_x)
-        again = self.evaluate(E_serial(), [st.best_x])[0]
+        again = self.evaluate(SerialExecutor(), [st.best_x])[0]
         reproduced = again["objective"] == st.best_objective
         scen = self.cfg.scenario
         ctx = E.context(scen)
@@ -260,12 +261,6 @@ class PredictionRun:
             raise GaitError(f"{self.run_dir}: best candidate re-simulated to objective {again['objective']!r}, "
                             f"stored {st.best_objective!r}: the simulation is not deterministic")
         return pred
-
-
-def E_serial():
-    from gaitpredict.parallel.executors import SerialExecutor
-
-    return SerialExecutor()
 
 
 def load_config(run_dir: Path) -> PredictConfig:
