@@ -141,12 +141,19 @@ def cycle_from_segment(clip: ReferenceClip, start: int, stop: int, *, nsample: i
     if rebuild_left:
         if nsample % 2:
             raise GaitError("rebuilding the left side needs an even number of samples")
+        half = nsample // 2
         for j, name in enumerate(C.COORDINATES):
             if name.endswith("_l"):
                 src = C.index(C.side_swapped(name))
-                values[:, j] = np.roll(values[:, src], -nsample // 2)
+                values[:, j] = np.roll(values[:, src], -half)
                 mismatch[j] = mismatch[src]
                 filled[j] = filled[src]
+            elif not name.endswith("_r") and name != "pelvis_tx" and filled[j]:
+                # Pelvis and trunk made left-right symmetric, to match legs that are: the left leg
+                # copies the right one half a cycle later, relative to the pelvis, so the pelvis half
+                # a cycle later must be the mirror image, or the left stance foot slides.
+                sign = -1.0 if name in C.MIRROR_SIGN_FLIP else 1.0
+                values[:, j] = 0.5 * (values[:, j] + sign * np.roll(values[:, j], -half))
     absent = [n for n, f in zip(C.COORDINATES, filled) if not f]
     if absent:
         raise GaitError(f"{clip.info.source}: missing column(s) {', '.join(absent)}")
