@@ -59,3 +59,21 @@ def test_feet_touch_ground_in_mid_stance(library):
     r = skeleton.ModelConfig().foot_sphere_radius_m
     heel = d.geom("heel_lat_r").xpos[1] - r
     assert -0.025 < heel < 0.025  # calibrated on the mean of cycles 1-8, 15-35 % of the cycle
+
+
+def test_stance_feet_stay_put_in_the_reference(library):
+    """Both legs (the left one rebuilt from the right) plant their foot: in mid-stance the heel
+    moves less than 2 cm over the floor, sideways or forward."""
+    m = skeleton.load_model()
+    d = mujoco.MjData(m)
+    for curves in library[:8]:
+        for side, window in (("r", (0.15, 0.35)), ("l", (0.65, 0.85))):
+            ph = np.linspace(*window, 11)
+            qpos = skeleton.qpos_from_coordinates(curves.targets(ph))
+            pos = []
+            for q in qpos:
+                d.qpos[:] = q
+                mujoco.mj_kinematics(m, d)
+                pos.append(d.geom(f"heel_lat_{side}").xpos.copy())
+            pos = np.array(pos)
+            assert np.ptp(pos[:, 2]) < 0.02 and np.ptp(pos[:, 0]) < 0.02, (curves.name, side)
