@@ -18,7 +18,7 @@ import numpy as np
 
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
-from gaitpredict.sim.simulator import SimConfig, Simulator, heading_frame_quat
+from gaitpredict.sim.simulator import SimConfig, Simulator, heading_matrix
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ class ImitationEnv(gym.Env):
         # mj_step leaves kinematics of the previous substep; recompute for this state's features.
         mujoco.mj_kinematics(sim.model, d)
         mujoco.mj_comPos(sim.model, d)
-        f = R.features(d, heading_frame_quat(d.qpos[3:7]), self.ee_ids)
+        f = R.features(d, heading_matrix(d.qpos[3:7]), self.ee_ids)
         t = R.terms(f, self.refs[self.clip_index].at(sim.phase), sim.last_torque_sum, self.torque_norm,
                     self.cfg.reward)
         terminated = failure in ("fall", "leg_collision", "diverged", "stalled")

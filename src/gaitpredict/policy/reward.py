@@ -82,7 +82,7 @@ class ReferenceFeatures:
     """Reference features of a CurveSet tabulated over one cycle, interpolated at any phase."""
 
     def __init__(self, model: mujoco.MjModel, curves: CurveSet):
-        from gaitpredict.sim.simulator import heading_frame_quat
+        from gaitpredict.sim.simulator import heading_matrix
 
         data = mujoco.MjData(model)
         grid = np.arange(FEATURE_SAMPLES + 1) / FEATURE_SAMPLES
@@ -93,7 +93,7 @@ class ReferenceFeatures:
             data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
-            f = features(data, heading_frame_quat(data.qpos[3:7]), ids)
+            f = features(data, heading_matrix(data.qpos[3:7]), ids)
             rows.append(np.concatenate([f.joints, f.joint_vel, f.pelvis_up, f.end_effectors.ravel(), f.com]))
         self.table = np.array(rows)
 

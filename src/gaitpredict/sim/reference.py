@@ -33,7 +33,7 @@ def pelvis_up_heading(euler_zxy: np.ndarray) -> np.ndarray:
     yaw = np.arctan2(-R[:, 2, 0], R[:, 0, 0])
     c, s = np.cos(yaw), np.sin(yaw)
     up = R[:, :, 1]
-    # world -> heading: rotate by -yaw about y (as simulator.heading_frame_quat)
+    # world -> heading: rotate by -yaw about y (as simulator.heading_matrix)
     return np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
 
 

@@ -49,7 +49,8 @@ class SimConfig:
     min_pelvis_height_m: float = 0.55
     #: Divergence when any joint speed exceeds this (rad/s or m/s).
     max_speed: float = 100.0
-    #: Give up when no right heel strike happens for this many reference stride times.
+    #: Give up ("stalled") when no right heel strike happens for this many reference stride times
+    #: (plus one stride, to allow for a start mid-cycle).
     max_stall_strides: float = 2.0
 
 
@@ -130,7 +131,7 @@ class Rollout:
         }
 
 
-def heading_frame_quat(qpos_quat: np.ndarray) -> np.ndarray:
+def heading_matrix(qpos_quat: np.ndarray) -> np.ndarray:
     """Rotation (3x3) from world to the pelvis heading frame (yaw about +y only)."""
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, qpos_quat)
@@ -177,7 +178,7 @@ class Simulator:
         o[23:46] = d.qvel[6:] * 0.1
         o[46:69] = ref_q - q
         o[69] = d.qpos[1]
-        H = heading_frame_quat(d.qpos[3:7])
+        H = heading_matrix(d.qpos[3:7])
         R = d.xmat[1].reshape(3, 3)
         o[70:73] = H @ R[:, 1]  # pelvis up-axis in the heading frame (tilt and list)
         o[73:76] = H @ d.qvel[0:3]
