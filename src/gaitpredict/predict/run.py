@@ -36,7 +36,10 @@ class PredictConfig:
     sigma0: float = 0.15
     #: Population size; 0 = pycma's default 4 + 3 ln(n).
     popsize: int = 0
-    max_generations: int = 40
+    max_generations: int = 1000
+    #: Wall-clock budget of the search (minutes; 0 = none). The default run stops here, about
+    #: 10 minutes on 2 cores; for a bit-reproducible search set max_minutes=0 and max_generations.
+    max_minutes: float = 10.0
     #: Stop as soon as the best objective is at or below this (0: walks N cycles and meets the target).
     target_objective: float = 0.0
     #: "none", "ipop" (restart with doubled population) or "bipop" (alternate large and small populations).
@@ -51,7 +54,7 @@ class PredictConfig:
     ray_address: str = ""
 
 
-FULL = dict(max_generations=300, restarts="ipop", max_restarts=4)
+FULL = dict(max_minutes=90.0, restarts="ipop", max_restarts=6)
 
 
 def phase_offsets(cfg: PredictConfig) -> np.ndarray:
@@ -158,7 +161,7 @@ class PredictionRun:
             "parameters": self.space.size, "labels": self.space.labels()})
 
     # the loop --------------------------------------------------------------------------------
-    def search(self, executor, *, resume: bool = False, progress: bool = True, should_stop=None) -> SearchState:
+    def search(self, executor, *, resume: bool = False, progress: bool = True) -> SearchState:
         cfg = self.cfg
         if resume:
             if not self.state_path.is_file():
@@ -181,10 +184,10 @@ class PredictionRun:
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=cfg.max_generations, initial=st.generation, unit="gen", dynamic_ncols=True)
+            bar = tqdm(initial=st.generation, unit="gen", dynamic_ncols=True)
         try:
             while st.generation < cfg.max_generations and st.best_objective > cfg.target_objective:
-                if should_stop is not None and should_stop(st):
+                if cfg.max_minutes and st.wall_s > 60.0 * cfg.max_minutes:
                     break
                 if st.es.stop():
                     if cfg.restarts == "none" or st.restart >= cfg.max_restarts:
