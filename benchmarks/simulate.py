@@ -38,27 +38,52 @@ def random_policy(seed: int = 0) -> NumpyPolicy:
 
 _BASE = default_library()[0]
 _SIM = Simulator()
-_POLICY = random_policy()
+# The shipped policy keeps the skeleton walking, as in a prediction; a random MLP of the same size
+# is the fallback (its skeleton falls and lies on the floor, which steps at a different cost).
+try:
+    from gaitpredict.policy.mlp import shipped_policy
+
+    _POLICY, _POLICY_NAME = shipped_policy(), "shipped policy (85-256-256-23 MLP)"
+except Exception:
+    _POLICY, _POLICY_NAME = random_policy(), "random-weight 85-256-256-23 MLP"
 _SPACE = stiff_knee()
 
 
-def one_simulation(seed: int = 0) -> tuple[float, int, float]:
+def one_simulation(seed: int = 0, record: list | None = None) -> tuple[float, int, float]:
     """Wall time, physics steps and simulated seconds of one 15-cycle run of a stiff-knee candidate
-    (modified curves, as in prediction; kept going after falls so every run covers 15 cycles)."""
+    (modified curves, as in prediction; kept going after falls so every run covers 15 cycles).
+    ``record`` collects the run's controls, for the bare replay."""
     lo, hi = _SPACE.bounds()
-    vec = np.random.default_rng(seed).uniform(lo, hi) * 0.1
+    vec = np.random.default_rng(seed).uniform(-1, 1, lo.shape) * 0.5  # near-C0 candidate (deg / cm scale)
+    policy = _POLICY
+    if record is not None:
+        def policy(obs):
+            a = _POLICY(obs)
+            record.append(a.copy())
+            return a
     t0 = time.perf_counter()
     horizon = 15 * _BASE.stride_time_s
-    r = _SIM.run(_SPACE.apply(_BASE, vec), cycles=10**6, max_seconds=horizon, policy=_POLICY, stop_on_failure=False)
+    r = _SIM.run(_SPACE.apply(_BASE, vec), cycles=10**6, max_seconds=horizon, policy=policy, stop_on_failure=False)
     return time.perf_counter() - t0, r.steps, r.steps * r.dt_s
 
 
-def bare_stepping(nstep: int) -> float:
+def bare_stepping(seed: int) -> float:
+    """The same run replayed as bare mj_step calls: same model, same start, same controls (so the
+    same trajectory and contacts), no policy, events or logging."""
+    actions: list = []
+    one_simulation(seed, record=actions)
+    lo, _ = _SPACE.bounds()
+    vec = np.random.default_rng(seed).uniform(-1, 1, lo.shape) * 0.5
     sim = Simulator()
+    sim.start(_SPACE.apply(_BASE, vec), start_phase=0.0, max_seconds=15 * _BASE.stride_time_s)
+    sim._extend_targets(sim.targets.shape[0])
+    sub = sim.cfg.control_substeps
+    ctrl = np.repeat(np.clip(np.array(actions), -1, 1) * sim.cfg.max_correction_rad, sub, axis=0)
+    ctrl += sim.targets[: ctrl.shape[0]]
     m, d = sim.model, sim.data
-    sim.reset(_BASE, 0.0)
     t0 = time.perf_counter()
-    for _ in range(nstep):
+    for row in ctrl:
+        d.ctrl[:] = row
         mujoco.mj_step(m, d)
     return time.perf_counter() - t0
 
@@ -67,7 +92,7 @@ def main() -> None:
     one_simulation()  # warm caches (curve tables, model)
     runs = [one_simulation(k) for k in range(REPEATS)]
     nstep = runs[0][1]
-    bare = [bare_stepping(nstep) for _ in range(REPEATS)]
+    bare = [bare_stepping(k) for k in range(REPEATS)]
     wall = statistics.median(r[0] for r in runs)
     simulated = runs[0][2]
     with mp.get_context("spawn").Pool(2) as pool:
@@ -76,9 +101,9 @@ def main() -> None:
         pool.map(one_simulation, range(8))
         batch_wall = time.perf_counter() - t0
     result = {
-        "what": "15-cycle simulation of a stiff-knee candidate (modified C0-1 curves, table rebuilt) with a "
-                "random-weight 85-256-256-23 MLP policy at 31.25 Hz, physics 500 Hz, events and logging on; "
-                "bare = the same number of mj_step calls on the same model",
+        "what": "15-cycle simulation of a stiff-knee candidate (modified C0-1 curves, table rebuilt) with the "
+                f"{_POLICY_NAME} at 31.25 Hz, physics 500 Hz, events and logging on; "
+                "bare = the same run replayed as plain mj_step calls (same model, start and controls)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
         "repeats": REPEATS,
         "physics_steps": nstep,

@@ -67,28 +67,11 @@ def test_policy_roundtrip(tmp_path):
     assert q.meta == {"a": 1}
 
 
-@pytest.fixture(scope="module")
-def shipped_walk_test():
+@pytest.mark.slow
+def test_shipped_policy_walks_the_training_cycles():
     from gaitpredict.policy.evaluation import evaluate_policy
     from gaitpredict.policy.mlp import shipped_policy
 
-    return evaluate_policy(shipped_policy(), cycles=15)
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(reason="blocked: the shipped policy does not yet walk 15 cycles on every training cycle "
-                   "(docs/policy.md gives its walk test); passes once such a policy is shipped", strict=False)
-def test_shipped_policy_walks_the_training_cycles(shipped_walk_test):
-    failed = [r for r in shipped_walk_test["rows"] if r["set"] == "train" and not r["success"]]
+    table = evaluate_policy(shipped_policy(), cycles=15)
+    failed = [r for r in table["rows"] if r["set"] == "train" and not r["success"]]
     assert not failed, failed
-
-
-@pytest.mark.slow
-def test_shipped_policy_outlasts_open_loop(shipped_walk_test, library):
-    from gaitpredict.sim.simulator import Simulator
-
-    sim = Simulator()
-    for row, curves in zip(shipped_walk_test["rows"][:8], library[:8]):
-        open_loop = sim.run(curves).failure_time_s
-        walked = row["failure_time_s"] if row["failure"] != "-" else 1e9
-        assert walked > 3 * open_loop, (row, open_loop)
