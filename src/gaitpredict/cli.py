@@ -219,7 +219,12 @@ def cmd_predict(args) -> int:
 
     if args.resume:
         run_dir = Path(args.resume)
-        cfg = R.load_config(run_dir)
+        # --set on resume extends the stopping rules (e.g. --set max_minutes=30), recorded in config.json
+        cfg = config_util.override(R.load_config(run_dir), args.set)
+        if args.set:
+            from gaitpredict.predict.evaluate import save_json
+
+            save_json(run_dir / "config.json", config_util.to_dict(cfg))
     else:
         cfg = R.PredictConfig()
         if args.full:
