@@ -12,7 +12,6 @@ import json
 import multiprocessing as mp
 import os
 import platform
-import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 
 from gaitpredict.policy.env import EnvConfig
 from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.provenance import git_hash
 
 
 @dataclass(frozen=True)
@@ -166,13 +166,6 @@ class RunningNorm:
 
 # -- training ---------------------------------------------------------------------------------
 
-def _git_hash() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
 
 class Trainer:
     """PPO training run living in ``run_dir`` (config, versions, metrics, checkpoints, policy)."""
@@ -227,7 +220,7 @@ class Trainer:
         lins = [m for m in self.actor if isinstance(m, self.torch.nn.Linear)]
         meta = {"trained_on": self.cfg.clips, "seed": self.cfg.seed, "samples": self.steps,
                 "wall_s": round(self.wall_s, 1), "iteration": self.iteration, "hidden": list(self.cfg.hidden),
-                "git": _git_hash(), "max_correction_rad": self.cfg.env.sim.max_correction_rad}
+                "git": git_hash(), "max_correction_rad": self.cfg.env.sim.max_correction_rad}
         return NumpyPolicy(self.norm.mean.copy(), self.norm.std.copy(),
                            tuple(m.weight.detach().numpy().T.astype(np.float64) for m in lins),
                            tuple(m.bias.detach().numpy().astype(np.float64) for m in lins), meta)
@@ -238,7 +231,7 @@ class Trainer:
 
         from gaitpredict import config as config_util
 
-        info = {"config": config_util.to_dict(self.cfg), "git": _git_hash(), "python": platform.python_version(),
+        info = {"config": config_util.to_dict(self.cfg), "git": git_hash(), "python": platform.python_version(),
                 "versions": {"torch": torch.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}}
         (self.run_dir / "run.json").write_text(json.dumps(info, indent=1))
 

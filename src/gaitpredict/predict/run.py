@@ -11,7 +11,6 @@ import csv
 import json
 import pickle
 import platform
-import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from gaitpredict.errors import GaitError
 from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.objective import knee_target_deg
+from gaitpredict.provenance import git_hash
 
 
 @dataclass(frozen=True)
@@ -62,13 +62,6 @@ def phase_offsets(cfg: PredictConfig) -> np.ndarray:
         return np.zeros(1)
     return np.linspace(-cfg.robust_jitter, cfg.robust_jitter, cfg.robust_phases)
 
-
-def _git_hash() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 @dataclass
@@ -156,7 +149,7 @@ class PredictionRun:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         E.save_json(self.run_dir / "config.json", config_util.to_dict(self.cfg))
         E.save_json(self.run_dir / "run.json", {
-            "git": _git_hash(), "python": platform.python_version(),
+            "git": git_hash(), "python": platform.python_version(),
             "versions": {"mujoco": mujoco.__version__, "cma": cma.__version__, "numpy": np.__version__},
             "parameters": self.space.size, "labels": self.space.labels()})
 
