@@ -97,15 +97,16 @@ class ModificationSpace:
 
 def stiff_knee(n_control: int = 8, *, phase_shift: bool = False) -> ModificationSpace:
     """The paper's stiff-knee selection: pelvic obliquity, pelvis height, lumbar bending, hip
-    abduction both sides, right knee flexion. Knee offsets reach +60 deg (knee_angle is negative
-    in flexion, so positive offsets straighten the knee)."""
+    abduction both sides, right knee flexion. Knee offsets reach +90 deg (knee_angle is negative
+    in flexion, so positive offsets straighten the knee; with +60 the search pinned three control
+    points at the bound and reached 33 deg instead of 29, docs/prediction.md)."""
     return ModificationSpace((
         CoordinateBounds("pelvis_list", -10.0, 10.0),
         CoordinateBounds("pelvis_ty", -0.05, 0.05),
         CoordinateBounds("lumbar_bending", -10.0, 10.0),
         CoordinateBounds("hip_adduction_l", -10.0, 10.0),
         CoordinateBounds("hip_adduction_r", -10.0, 10.0),
-        CoordinateBounds("knee_angle_r", -10.0, 60.0),
+        CoordinateBounds("knee_angle_r", -10.0, 90.0),
     ), n_control=n_control, phase_shift=phase_shift)
 
 
