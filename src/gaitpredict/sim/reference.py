@@ -35,8 +35,3 @@ def pelvis_up_heading(euler_zxy: np.ndarray) -> np.ndarray:
     up = R[:, :, 1]
     # world -> heading: rotate by -yaw about y (as simulator.heading_matrix)
     return np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
-
-
-def joint_targets(curves: CurveSet, phase: np.ndarray) -> np.ndarray:
-    """SPD targets of the 23 actuated joints (n x 23), rad, at unwrapped ``phase`` (n,)."""
-    return curves.targets(np.asarray(phase, dtype=float))[:, 6:]
