@@ -43,30 +43,41 @@ def bare_steps_per_s(_=None, seconds: float = 3.0) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def main() -> None:
-    with mp.get_context("spawn").Pool(2) as pool:
-        bare = sum(pool.map(bare_steps_per_s, range(2)))
-    sub = PPOConfig().env.sim.control_substeps
-    cfg = PPOConfig(total_steps=5 * 4096, n_workers=2, envs_per_worker=16, rollout_steps=128, checkpoint_every_s=1e9)
+def collection(init_from: str) -> tuple[dict, PPOConfig]:
+    """Median policy steps/s of data collection, end to end, and PPO update samples/s."""
+    cfg = PPOConfig(total_steps=6 * 4096, n_workers=2, envs_per_worker=16, rollout_steps=128, checkpoint_every_s=1e9,
+                    init_from=init_from)
     with tempfile.TemporaryDirectory() as tmp:
         Trainer(cfg, Path(tmp), progress=False).train()
         rows = list(csv.DictReader(open(Path(tmp) / "metrics.csv")))[1:]  # skip the first (process start-up)
     batch = cfg.n_workers * cfg.envs_per_worker * cfg.rollout_steps
-    collect = statistics.median(batch / float(r["collect_s"]) for r in rows)
-    end_to_end = statistics.median(float(r["steps_per_s"]) for r in rows)
-    update = statistics.median(batch / float(r["update_s"]) for r in rows)
+    return {"iterations_measured": len(rows),
+            "collection_policy_steps_per_s": round(statistics.median(batch / float(r["collect_s"]) for r in rows), 1),
+            "end_to_end_policy_steps_per_s": round(statistics.median(float(r["steps_per_s"]) for r in rows), 1),
+            "ppo_update_samples_per_s": round(statistics.median(batch / float(r["update_s"]) for r in rows), 1),
+            "mean_episode_length_s": round(statistics.median(float(r["charts/episode_length_s"]) for r in rows), 2),
+            }, cfg
+
+
+def main() -> None:
+    with mp.get_context("spawn").Pool(2) as pool:
+        bare = sum(pool.map(bare_steps_per_s, range(2)))
+    walking, cfg = collection("shipped")
+    fresh, _ = collection("")
+    with mp.get_context("spawn").Pool(2) as pool:  # again after the runs: the machine is shared
+        bare = statistics.median([bare, sum(pool.map(bare_steps_per_s, range(2)))])
+    sub = cfg.env.sim.control_substeps
     limit = bare / sub
     result = {
         "what": "PPO on gaitpredict/Imitation-v0 (C0 cycles 1-8), 2 worker processes x 16 environments, "
-                f"{sub} physics steps per policy step, actor/critic 2 x {cfg.hidden[0]}",
+                f"{sub} physics steps per policy step, actor/critic 2 x {cfg.hidden[0]}; 'walking': "
+                "starting from the shipped policy (long episodes, as in most of a training run); 'from_scratch': "
+                "random networks (short episodes, many resets)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
-        "iterations_measured": len(rows),
-        "collection_policy_steps_per_s": round(collect, 1),
-        "end_to_end_policy_steps_per_s": round(end_to_end, 1),
         "bare_mj_step_per_s_2_cores": round(bare, 1),
         "physics_limit_policy_steps_per_s": round(limit, 1),
-        "fraction_of_physics_limit": round(collect / limit, 3),
-        "ppo_update_samples_per_s": round(update, 1),
+        "walking": {**walking, "fraction_of_physics_limit": round(walking["collection_policy_steps_per_s"] / limit, 3)},
+        "from_scratch": {**fresh, "fraction_of_physics_limit": round(fresh["collection_policy_steps_per_s"] / limit, 3)},
         "ppo_update_epochs": cfg.epochs,
         "targets": {"policy_steps_per_s_min": 3000, "fraction_of_physics_limit_min": 0.8},
         "stock_sb3_reference_steps_per_s": 488,

@@ -86,3 +86,28 @@ def test_exact_reproduction(curve):
     cost, values, terms = fit.placement_cost(p, w, ph, y, fit.FitConfig())
     np.testing.assert_allclose(values, v, atol=1e-10)
     assert terms["residual"] < 1e-20
+
+
+def test_design_matrices_give_value_and_slope(curve):
+    p, v, w = curve
+    phase = np.linspace(0.0, 1.0, 97)
+    B, D = nurbs.design_matrices(p, w, phase)
+    y, dy, _ = nurbs.evaluate(p, v, w, phase)
+    np.testing.assert_allclose(B @ v, y, atol=1e-12)
+    np.testing.assert_allclose(D @ v, dy, atol=1e-9)
+
+
+def test_derived_curves_match_a_full_rebuild(library):
+    from gaitpredict.curves.modification import stiff_knee
+
+    space = stiff_knee()
+    lo, hi = space.bounds()
+    mod = space.apply(library[0], np.random.default_rng(2).uniform(lo, hi))  # values only: matrix path
+    rebuilt = mod.with_values(mod.values)  # same curves, table from scratch
+    phase = np.random.default_rng(3).uniform(0.0, 2.0, 500)
+    np.testing.assert_allclose(mod.targets(phase), rebuilt.targets(phase), atol=1e-12)
+    shifted = stiff_knee(phase_shift=True)
+    vec = np.zeros(shifted.size)
+    vec[8::9] = 0.03  # every curve shifted: the positions moved, so the table is refilled exactly
+    mod = shifted.apply(library[0], vec)
+    np.testing.assert_allclose(mod.targets(phase), mod.evaluate(phase)[0], atol=1e-6)

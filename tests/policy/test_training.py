@@ -22,7 +22,7 @@ def test_env_reference_state_initialisation_is_on_reference(library):
     env = ImitationEnv(library[:1])
     env.reset(seed=0, options={"phase": 0.3, "clip": 0})
     ref = env.refs[0].at(0.3)
-    np.testing.assert_allclose(env.sim.data.qpos[7:], ref.joints, atol=1e-3)
+    np.testing.assert_allclose(env.sim.data.qpos[7:], ref.joints[0], atol=1e-3)
 
 
 def _toy_return(policy, seed=3):

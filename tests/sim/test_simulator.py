@@ -3,6 +3,7 @@ import pytest
 
 from gaitpredict import coordinates as C
 from gaitpredict.curves.modification import CoordinateBounds, ModificationSpace
+from gaitpredict.policy.mlp import shipped_policy
 from gaitpredict.sim.simulator import GaitEvents, Rollout, SimConfig, Simulator
 
 
@@ -44,34 +45,63 @@ def test_divergence_is_a_failure_not_an_exception(library):
     assert r.failure == "diverged" and r.failure_time_s < 0.1
 
 
+def _state_rows(first: int, n: int, dt: float) -> np.ndarray:
+    """Full physics state rows (time, qpos 30, qvel 29) of a pelvis held 1 m up."""
+    rows = np.zeros((n, 60))
+    rows[:, 0] = (first + 1 + np.arange(n)) * dt
+    rows[:, 2] = 1.0
+    return rows
+
+
 def test_gait_events_from_sensor_rows():
     cfg = SimConfig()
     dt = 0.002
-    ev = GaitEvents(cfg, dt, 0.0)
+    ev = GaitEvents(cfg, dt, 0.0, 30, 29)
     rows = np.zeros((896, 15))
     t = (np.arange(896) + 1) * dt
     right_on = (t % 1.0) < 0.6  # stance 60 %, strike at every whole second
     left_on = ((t + 0.5) % 1.0) < 0.6
     rows[:, 2] = -700.0 * right_on
     rows[:, 6] = -700.0 * left_on
-    for k in range(0, 896, 16):
-        failure, _ = ev.update(rows[k:k + 16], k, _FakeData(), np.ones(30))
+    for k in range(0, 896, 64):  # four 16-step intervals per scan
+        failure, _, _ = ev.scan(rows[k:k + 64], _state_rows(k, 64, dt), k, 16, 1.0)
         assert failure == ""
     assert ev.heel_strikes_s["r"] == pytest.approx([1.0], abs=dt)
     assert ev.heel_strikes_s["l"] == pytest.approx([0.5, 1.5], abs=dt)
     assert ev.cycles_completed == 1
-    rows2 = np.zeros((16, 15))
-    rows2[5, 14] = 1  # legs touching
-    assert ev.update(rows2, 896, _FakeData(), np.ones(30)) == ("leg_collision", pytest.approx(902 * dt))
+    rows2 = np.zeros((32, 15))
+    rows2[21, 14] = 1  # legs touching in the second interval
+    assert ev.scan(rows2, _state_rows(896, 32, dt), 896, 16, 1.0) == ("leg_collision", pytest.approx(918 * dt), 1)
+    state = _state_rows(928, 32, dt)
+    state[20:, 0] = dt * np.arange(1, 13)  # MuJoCo reset the state (bad accelerations): time went back
+    assert ev.scan(np.zeros((32, 15)), state, 928, 16, 1.0) == ("diverged", pytest.approx(960 * dt), 1)
+    state = _state_rows(960, 32, dt)
+    state[31, 2] = 0.3  # pelvis on the floor at the end of the second interval
+    assert ev.scan(np.zeros((32, 15)), state, 960, 16, 1.0) == ("fall", pytest.approx(992 * dt), 1)
 
 
-class _Warning:
-    number = 0
+def test_scan_interval_does_not_change_the_outcome(library):
+    """Scanning gait events every interval or every few intervals gives the same runs."""
+    from gaitpredict.curves.modification import stiff_knee
 
-
-class _FakeData:
-    qvel = np.zeros(29)
-    warning = {k: _Warning() for k in range(8)}
+    space = stiff_knee()
+    lo, hi = space.bounds()
+    rng = np.random.default_rng(5)
+    cases = [(library[0], None, 0.0), (library[1], lambda o: 0.1 * np.tanh(o[:23]), 0.4)]
+    cases += [(space.apply(library[2], rng.uniform(lo, hi) * 0.3), lambda o: -0.3 * np.tanh(o[46:69]), 0.0)]
+    collapse = np.zeros(23)
+    for name in ("knee_angle_r", "knee_angle_l", "hip_flexion_r", "hip_flexion_l"):
+        collapse[C.ACTUATED.index(name)] = -1.0
+    cases += [(library[0], lambda o: collapse, 0.0), (library[3], shipped_policy(), 0.2)]  # a fall; 3 cycles
+    outcomes = set()
+    for curves, policy, phase in cases:
+        runs = [Simulator(SimConfig(scan_intervals=k)).run(curves, policy=policy, start_phase=phase, cycles=3)
+                for k in (1, 3, 8)]
+        for r in runs[1:]:
+            assert r.summary() == runs[0].summary()
+            np.testing.assert_array_equal(r.qpos, runs[0].qpos)
+        outcomes.add(runs[0].failure)
+    assert outcomes == {"", "fall", "leg_collision"}
 
 
 def test_rollout_roundtrip_and_cycles(tmp_path, sim, library):
@@ -80,3 +110,16 @@ def test_rollout_roundtrip_and_cycles(tmp_path, sim, library):
     back = Rollout.load(tmp_path / "r.npz")
     np.testing.assert_array_equal(back.qpos, r.qpos)
     assert back.summary() == r.summary()
+
+
+def test_pelvis_up_heading_closed_form():
+    from scipy.spatial.transform import Rotation
+
+    from gaitpredict.sim.reference import pelvis_up_heading
+
+    euler = np.random.default_rng(0).uniform(-0.6, 0.6, (200, 3))
+    R = Rotation.from_euler("ZXY", euler).as_matrix()
+    yaw = np.arctan2(-R[:, 2, 0], R[:, 0, 0])
+    c, s, up = np.cos(yaw), np.sin(yaw), R[:, :, 1]
+    expected = np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
+    np.testing.assert_allclose(pelvis_up_heading(euler), expected, atol=1e-12)

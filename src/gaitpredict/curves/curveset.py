@@ -78,13 +78,29 @@ class CurveSet:
             y[:, j], dy[:, j], _ = nurbs.evaluate(self.positions[j], self.values[j], self.weights[j], grid)
             y[-1, j], dy[-1, j] = y[0, j], dy[0, j]
 
+    def _design(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Table design matrices of coordinate ``j`` (value and slope = matrix @ control values)."""
+        cache = self.__dict__.setdefault("_designs", {})
+        if j not in cache:
+            grid = np.arange(self.TABLE_SAMPLES + 1) / self.TABLE_SAMPLES
+            cache[j] = nurbs.design_matrices(self.positions[j], self.weights[j], grid)
+        return cache[j]
+
     def derived(self, *, name: str, positions: np.ndarray, values: np.ndarray, changed: list[int]) -> CurveSet:
         """A CurveSet with new control positions/values in rows ``changed``; reuses this set's
-        fast-path table for the other coordinates."""
+        fast-path table for the other coordinates. Rows whose positions did not move are refilled
+        by a matrix product (the curve is linear in its control values)."""
         out = CurveSet(name, self.coordinate_names, positions, values, self.weights, self.stride_time_s,
                        self.stride_length_m)
         y, dy = (a.copy() for a in self._table)
-        out._fill_table(y, dy, changed)
+        moved = []
+        for j in changed:
+            if np.array_equal(positions[j], self.positions[j]):
+                B, D = self._design(j)
+                y[:, j], dy[:, j] = B @ values[j], D @ values[j]
+            else:
+                moved.append(j)
+        out._fill_table(y, dy, moved)
         out.__dict__["_table"] = (y, dy)  # cached_property storage of a frozen dataclass
         return out
 

@@ -92,16 +92,31 @@ def uniform_design(k: int, phase: np.ndarray) -> np.ndarray:
 
 def rational_design(positions: np.ndarray, weights: np.ndarray, phase: np.ndarray) -> np.ndarray:
     """Design matrix (n x K): values of the curve at ``phase`` are linear in the control values."""
+    return design_matrices(positions, weights, phase)[0]
+
+
+def design_matrices(positions: np.ndarray, weights: np.ndarray, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Design matrices (n x K each) of the value and of its phase derivative at ``phase``: with
+    positions and weights fixed, both are linear in the control values (y = B v, dy/dphase = D v)."""
     k = positions.shape[0]
     u = invert_phase(positions, weights, phase)
     s = u * k
     seg = np.floor(s)
     t = s - seg
-    idx = np.mod(seg.astype(np.int64)[None, :] - 1 + np.arange(4)[:, None], k)
-    b = _basis(t)[0] * weights[idx]
-    b = b / b.sum(0)
-    out = np.zeros((phase.shape[0], k))
+    idx = seg.astype(np.int64)[None, :] - 1 + np.arange(4)[:, None]
+    wrap, local = np.divmod(idx, k)
+    b, db, _ = _basis(t)
+    W = weights[local]
+    wb, wdb = W * b, W * db * k
+    den, dden = wb.sum(0), wdb.sum(0)
+    value = wb / den
+    slope_u = wdb / den - value * (dden / den)
+    dx_du = ((positions[local] + wrap) * slope_u).sum(0)
+    slope = slope_u / dx_du
+    out_v = np.zeros((phase.shape[0], k))
+    out_d = np.zeros_like(out_v)
     rows = np.arange(phase.shape[0])
     for r in range(4):
-        np.add.at(out, (rows, idx[r]), b[r])
-    return out
+        np.add.at(out_v, (rows, local[r]), value[r])
+        np.add.at(out_d, (rows, local[r]), slope[r])
+    return out_v, out_d

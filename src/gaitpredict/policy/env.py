@@ -6,6 +6,12 @@ orientation and velocities in the heading frame, phase as sin/cos). Action: the 
 every actuated joint's target, in [-1, 1] (scaled by ``SimConfig.max_correction_rad``). Each
 episode draws a training cycle and a start phase at random (reference state initialisation) and
 ends early on a fall or a leg collision.
+
+Augmentation (``stiff_knee_share`` > 0): that share of the episodes tracks a stiff-knee variant of
+the drawn cycle instead: the right knee's control values clipped to a peak flexion drawn in
+``stiff_knee_peak_deg`` and the other coordinates of the stiff-knee modification space offset at
+random within ``stiff_knee_offset_share`` of their bounds. A policy trained so has seen the
+references the stiff-knee prediction proposes, and the compensations that keep them walking.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import numpy as np
 
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
-from gaitpredict.sim.simulator import SimConfig, Simulator, heading_matrix
+from gaitpredict.sim.simulator import SimConfig, Simulator
 
 
 @dataclass(frozen=True)
@@ -29,6 +35,12 @@ class EnvConfig:
     reward: R.RewardConfig = field(default_factory=R.RewardConfig)
     #: Longest episode (s); about 9 gait cycles.
     episode_s: float = 10.0
+    #: Share of episodes on a random stiff-knee variant of the drawn cycle (0: plain imitation).
+    stiff_knee_share: float = 0.0
+    #: Range of the variant's right-knee peak flexion (deg).
+    stiff_knee_peak_deg: tuple[float, float] = (10.0, 60.0)
+    #: The other stiff-knee coordinates move uniformly within this share of their bounds.
+    stiff_knee_offset_share: float = 0.3
 
 
 class ImitationEnv(gym.Env):
@@ -52,30 +64,63 @@ class ImitationEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (23,), np.float64)
         self._obs = np.empty(n)
         self.clip_index = 0
+        self.reference = self.refs[0]
+
+    def stiff_knee_variant(self, curves: CurveSet, rng: np.random.Generator) -> CurveSet:
+        """A random stiff-knee variant of ``curves`` (see the module docstring)."""
+        from gaitpredict.curves.modification import stiff_knee
+
+        space = stiff_knee(curves.n_control)
+        lo, hi = space.bounds()
+        share = self.cfg.stiff_knee_offset_share
+        vec = np.clip(share * (hi - lo) / 2 * rng.uniform(-1.0, 1.0, space.size), lo, hi)
+        k = space.labels().index("knee_angle_r[0]")
+        knee = curves.values[curves.coordinate_names.index("knee_angle_r")]
+        peak = np.radians(rng.uniform(*self.cfg.stiff_knee_peak_deg))
+        # knee_angle < 0 in flexion; the curve stays within its control values (convex hull)
+        vec[k:k + space.n_control] = np.degrees(np.maximum(knee, -peak) - knee)
+        return space.apply(curves, vec, name=f"{curves.name}+stiff")
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         rng = self.np_random
         self.clip_index = int(rng.integers(len(self.curves))) if not options or "clip" not in options else options["clip"]
         phase = float(rng.random()) if not options or "phase" not in options else options["phase"]
-        self.sim.start(self.curves[self.clip_index], start_phase=phase, max_seconds=self.cfg.episode_s)
+        curves = self.curves[self.clip_index]
+        self.reference = self.refs[self.clip_index]
+        if self.cfg.stiff_knee_share > 0 and rng.random() < self.cfg.stiff_knee_share:
+            curves = self.stiff_knee_variant(curves, rng)
+            self.reference = R.ReferenceFeatures(self.sim.model, curves)
+        self.sim.start(curves, start_phase=phase, max_seconds=self.cfg.episode_s)
         return self.sim.observe(self._obs).copy(), {"clip": self.clip_index}
 
     def step(self, action):
-        sim = self.sim
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        failure = sim.advance(self.cfg.sim.max_correction_rad * a)
-        d = sim.data
+        obs, reward, terminated, truncated, terms, failures = step_envs([self], np.asarray(action, dtype=float)[None])
+        info = {"terms": {k: float(v[0]) for k, v in terms.items()}, "failure": failures[0]}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+
+_TERMINAL = ("fall", "leg_collision", "diverged", "stalled")
+
+
+def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
+    """Step several environments (one control interval each) with the reward of all computed in
+    one vectorised pass; returns stacked (obs, reward, terminated, truncated), the reward terms
+    (name -> (E,)) and the failure causes."""
+    failures = [e.sim.advance(e.cfg.sim.max_correction_rad * np.clip(a, -1.0, 1.0)) for e, a in zip(envs, actions)]
+    for e in envs:
         # mj_step leaves kinematics of the previous substep; recompute for this state's features.
-        mujoco.mj_kinematics(sim.model, d)
-        mujoco.mj_comPos(sim.model, d)
-        f = R.features(d, heading_matrix(d.qpos[3:7]), self.ee_ids)
-        t = R.terms(f, self.refs[self.clip_index].at(sim.phase), sim.last_torque_sum, self.torque_norm,
-                    self.cfg.reward)
-        terminated = failure in ("fall", "leg_collision", "diverged", "stalled")
-        truncated = not terminated and sim.exhausted
-        reward = 0.0 if terminated else t["total"]
-        return sim.observe(self._obs).copy(), reward, terminated, truncated, {"terms": t, "failure": failure}
+        mujoco.mj_kinematics(e.sim.model, e.sim.data)
+        mujoco.mj_comPos(e.sim.model, e.sim.data)
+    first = envs[0]
+    f = R.features([e.sim.data for e in envs], first.ee_ids)
+    ref = R.Features.from_rows(np.stack([e.reference.row(e.sim.phase) for e in envs]))
+    t = R.terms(f, ref, np.array([e.sim.last_torque_sum for e in envs]), first.torque_norm, first.cfg.reward)
+    terminated = np.array([fl in _TERMINAL for fl in failures])
+    truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
+    reward = np.where(terminated, 0.0, t["total"])
+    obs = np.stack([e.sim.observe(e._obs) for e in envs])
+    return obs, reward, terminated, truncated, t, failures
 
 
 def register() -> None:

@@ -53,6 +53,9 @@ class PPOConfig:
     log_std_final: float = -1.8
     checkpoint_every_s: float = 120.0
     torch_threads: int = 1
+    #: Start from another run's checkpoint.pt or a policy .npz ("shipped": the shipped policy), e.g.
+    #: to fine-tune with the stiff-knee augmentation; "" trains from scratch.
+    init_from: str = ""
 
 
 # -- environment workers --------------------------------------------------------------------
@@ -71,6 +74,8 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
 
 def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.SeedSequence):
     os.environ["OMP_NUM_THREADS"] = "1"
+    from gaitpredict.policy.env import step_envs
+
     envs = make_envs(task, clips, cfg, n_env)
     seeds = seed_seq.generate_state(n_env)
     obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(envs, seeds)])
@@ -85,8 +90,12 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq:
         rew, term, trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         final = np.zeros_like(obs)
         ep_info = []
+        if task == "imitation":
+            o[:], rew[:], term[:], trunc[:], _, _ = step_envs(envs, data)
+        else:
+            for i, e in enumerate(envs):
+                o[i], rew[i], term[i], trunc[i], _ = e.step(data[i])
         for i, e in enumerate(envs):
-            o[i], rew[i], term[i], trunc[i], info = e.step(data[i])
             if term[i] or trunc[i]:
                 final[i] = o[i]
                 sim = getattr(e, "sim", None)
@@ -216,9 +225,35 @@ class Trainer:
         self.rng.bit_generator.state = s["rng"]
         self.torch.set_rng_state(s["torch_rng"])
 
+    def load_networks(self, path: Path) -> None:
+        """Start from another run: its checkpoint.pt (networks and observation statistics, not its
+        counters) or a policy .npz (the actor and observation statistics; the critic starts fresh)."""
+        from gaitpredict.errors import GaitError
+
+        if path.suffix == ".npz":
+            policy = NumpyPolicy.load(path)
+            lins = [m for m in self.actor if isinstance(m, self.torch.nn.Linear)]
+            if [tuple(m.weight.shape[::-1]) for m in lins] != [w.shape for w in policy.weights]:
+                raise GaitError(f"{path}: policy layers {[w.shape for w in policy.weights]} do not match "
+                                f"hidden={self.cfg.hidden} and this environment")
+            with self.torch.no_grad():
+                for m, w, b in zip(lins, policy.weights, policy.biases):
+                    m.weight.copy_(self.torch.as_tensor(np.asarray(w, dtype=np.float32).T))
+                    m.bias.copy_(self.torch.as_tensor(np.asarray(b, dtype=np.float32)))
+            self.norm.mean, self.norm.var = policy.obs_mean.copy(), (policy.obs_std - 1e-6) ** 2
+            self.norm.count = float(policy.meta.get("samples", 1e6))
+            return
+        try:
+            s = self.torch.load(path, weights_only=False)
+            self.actor.load_state_dict(s["actor"])
+            self.critic.load_state_dict(s["critic"])
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise GaitError(f"{path}: cannot start from this checkpoint ({exc})") from None
+        self.norm.mean, self.norm.var, self.norm.count = s["norm"]
+
     def export(self) -> NumpyPolicy:
         lins = [m for m in self.actor if isinstance(m, self.torch.nn.Linear)]
-        meta = {"trained_on": self.cfg.clips, "seed": self.cfg.seed, "samples": self.steps,
+        meta = {"trained_on": self.cfg.clips, "seed": self.cfg.seed, "samples": self.steps, "init_from": self.cfg.init_from,
                 "wall_s": round(self.wall_s, 1), "iteration": self.iteration, "hidden": list(self.cfg.hidden),
                 "git": git_hash(), "max_correction_rad": self.cfg.env.sim.max_correction_rad}
         return NumpyPolicy(self.norm.mean.copy(), self.norm.std.copy(),
@@ -241,6 +276,10 @@ class Trainer:
         if resume and self.checkpoint_path.is_file():
             self.load_checkpoint()
         else:
+            if cfg.init_from:
+                from gaitpredict.policy.mlp import SHIPPED
+
+                self.load_networks(SHIPPED if cfg.init_from == "shipped" else Path(cfg.init_from))
             self.write_run_info()
         seed_seq = np.random.SeedSequence([cfg.seed, self.iteration])
         envs = VecEnv(cfg, seed_seq)

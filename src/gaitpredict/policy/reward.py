@@ -35,13 +35,25 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class Features:
-    """State features compared by the reward (one pose)."""
+    """State features compared by the reward, for a batch of E poses."""
 
-    joints: np.ndarray  # (23,) rad
-    joint_vel: np.ndarray  # (23,) rad/s
-    pelvis_up: np.ndarray  # (3,) pelvis y-axis, world
-    end_effectors: np.ndarray  # (4 x 3) m, relative to the pelvis, heading frame
-    com: np.ndarray  # (4,) COM height (m) and COM velocity in the heading frame (m/s)
+    joints: np.ndarray  # (E x 23) rad
+    joint_vel: np.ndarray  # (E x 23) rad/s
+    pelvis_up: np.ndarray  # (E x 3) pelvis y-axis, world
+    end_effectors: np.ndarray  # (E x 4 x 3) m, relative to the pelvis, heading frame
+    com: np.ndarray  # (E x 4) COM height (m) and COM velocity in the heading frame (m/s)
+
+    ROW = 23 + 23 + 3 + 12 + 4
+
+    def rows(self) -> np.ndarray:
+        """The features flattened, (E x ROW)."""
+        e = self.joints.shape[0]
+        return np.concatenate([self.joints, self.joint_vel, self.pelvis_up, self.end_effectors.reshape(e, 12),
+                               self.com], axis=1)
+
+    @staticmethod
+    def from_rows(r: np.ndarray) -> Features:
+        return Features(r[:, 0:23], r[:, 23:46], r[:, 46:49], r[:, 49:61].reshape(-1, 4, 3), r[:, 61:65])
 
 
 def end_effector_ids(model: mujoco.MjModel) -> np.ndarray:
@@ -49,29 +61,44 @@ def end_effector_ids(model: mujoco.MjModel) -> np.ndarray:
     return np.array([model.body(n).id for n in END_EFFECTORS])
 
 
-def features(data: mujoco.MjData, heading: np.ndarray, ee_ids: np.ndarray) -> Features:
-    """Features of the current state; ``data`` must have kinematics and COM computed."""
-    ee = (data.xpos[ee_ids] - data.xpos[1]) @ heading.T
-    com = data.subtree_com[1]
-    com_v = heading @ data.qvel[0:3]
-    return Features(data.qpos[7:].copy(), data.qvel[6:].copy(), data.xmat[1].reshape(3, 3)[:, 1].copy(), ee,
-                    np.array([com[1], com_v[0], com_v[1], com_v[2]]))
+def _to_heading(c: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """World vectors (E x ... x 3) in the heading frame (rotation by -yaw about y; c, s: (E,))."""
+    c = c.reshape((-1,) + (1,) * (v.ndim - 2))
+    s = s.reshape(c.shape)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([c * x - s * z, y, s * x + c * z], axis=-1)
 
 
-def terms(sim: Features, ref: Features, torque_sum: float, torque_norm: float, cfg: RewardConfig) -> dict[str, float]:
-    """Every reward term by name, and the total."""
-    up_err = 1.0 - float(np.dot(sim.pelvis_up, ref.pelvis_up))  # ~ angle^2 / 2
-    pose_err = float(np.sum((ref.joints - sim.joints) ** 2)) + 2.0 * up_err
-    vel_err = float(np.sum((ref.joint_vel - sim.joint_vel) ** 2))
-    end_err = float(np.sum((ref.end_effectors - sim.end_effectors) ** 2))
+def features(datas: list[mujoco.MjData], ee_ids: np.ndarray) -> Features:
+    """Features of the current states; each data must have kinematics and COM computed."""
+    qpos = np.stack([d.qpos for d in datas])
+    qvel = np.stack([d.qvel for d in datas])
+    xpos = np.stack([d.xpos for d in datas])
+    up = np.stack([d.xmat[1] for d in datas])[:, 1::3]  # pelvis y-axis: column 1 of the row-major matrix
+    com = np.stack([d.subtree_com[1] for d in datas])
+    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+    yaw = np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)  # of the pelvis forward axis
+    c, s = np.cos(yaw), np.sin(yaw)
+    ee = _to_heading(c, s, xpos[:, ee_ids] - xpos[:, 1:2])
+    com_v = _to_heading(c, s, qvel[:, 0:3])
+    return Features(qpos[:, 7:], qvel[:, 6:], up, ee, np.concatenate([com[:, 1:2], com_v], axis=1))
+
+
+def terms(sim: Features, ref: Features, torque_sum: np.ndarray, torque_norm: float,
+          cfg: RewardConfig) -> dict[str, np.ndarray]:
+    """Every reward term by name, and the total, (E,) each."""
+    up_err = 1.0 - np.einsum("ij,ij->i", sim.pelvis_up, ref.pelvis_up)  # ~ angle^2 / 2
+    pose_err = np.sum((ref.joints - sim.joints) ** 2, axis=1) + 2.0 * up_err
+    vel_err = np.sum((ref.joint_vel - sim.joint_vel) ** 2, axis=1)
+    end_err = np.sum((ref.end_effectors - sim.end_effectors) ** 2, axis=(1, 2))
     dc = ref.com - sim.com
-    com_err = float(dc[0] ** 2 + 0.1 * np.sum(dc[1:] ** 2))
+    com_err = dc[:, 0] ** 2 + 0.1 * np.sum(dc[:, 1:] ** 2, axis=1)
     t = {
-        "pose": float(np.exp(-cfg.scale_pose * pose_err)),
-        "vel": float(np.exp(-cfg.scale_vel * vel_err)),
-        "end": float(np.exp(-cfg.scale_end * end_err)),
-        "com": float(np.exp(-cfg.scale_com * com_err)),
-        "torque": torque_sum / torque_norm,
+        "pose": np.exp(-cfg.scale_pose * pose_err),
+        "vel": np.exp(-cfg.scale_vel * vel_err),
+        "end": np.exp(-cfg.scale_end * end_err),
+        "com": np.exp(-cfg.scale_com * com_err),
+        "torque": np.asarray(torque_sum, dtype=float) / torque_norm,
     }
     t["total"] = (cfg.w_pose * t["pose"] + cfg.w_vel * t["vel"] + cfg.w_end * t["end"] + cfg.w_com * t["com"]
                   - cfg.w_torque * t["torque"])
@@ -82,8 +109,6 @@ class ReferenceFeatures:
     """Reference features of a CurveSet tabulated over one cycle, interpolated at any phase."""
 
     def __init__(self, model: mujoco.MjModel, curves: CurveSet):
-        from gaitpredict.sim.simulator import heading_matrix
-
         data = mujoco.MjData(model)
         grid = np.arange(FEATURE_SAMPLES + 1) / FEATURE_SAMPLES
         qpos, qvel = reference.reference_qpos_qvel(model, curves, grid)
@@ -93,16 +118,18 @@ class ReferenceFeatures:
             data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
-            f = features(data, heading_matrix(data.qpos[3:7]), ids)
-            rows.append(np.concatenate([f.joints, f.joint_vel, f.pelvis_up, f.end_effectors.ravel(), f.com]))
+            rows.append(features([data], ids).rows()[0])
         self.table = np.array(rows)
 
-    def at(self, phase: float) -> Features:
+    def row(self, phase: float) -> np.ndarray:
+        """Interpolated feature row (Features.ROW,) at ``phase``."""
         s = (phase % 1.0) * FEATURE_SAMPLES
         i = min(int(s), FEATURE_SAMPLES - 1)
         t = s - i
-        r = (1 - t) * self.table[i] + t * self.table[i + 1]
-        return Features(r[0:23], r[23:46], r[46:49], r[49:61].reshape(4, 3), r[61:65])
+        return (1 - t) * self.table[i] + t * self.table[i + 1]
+
+    def at(self, phase: float) -> Features:
+        return Features.from_rows(self.row(phase)[None])
 
 
 def torque_norm(model: mujoco.MjModel) -> float:

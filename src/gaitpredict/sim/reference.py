@@ -26,12 +26,16 @@ def reference_qpos_qvel(model: mujoco.MjModel, curves: CurveSet, phase: np.ndarr
 
 
 def pelvis_up_heading(euler_zxy: np.ndarray) -> np.ndarray:
-    """Pelvis up-axis (n x 3) in the pelvis heading frame, from (tilt, list, rotation) (n x 3), rad."""
-    from scipy.spatial.transform import Rotation
+    """Pelvis up-axis (n x 3) in the pelvis heading frame, from (tilt, list, rotation) (n x 3), rad.
 
-    R = Rotation.from_euler("ZXY", euler_zxy).as_matrix()
-    yaw = np.arctan2(-R[:, 2, 0], R[:, 0, 0])
+    Closed form of R = Rz(tilt) Rx(list) Ry(rotation) (intrinsic ZXY, as the pelvis quaternion):
+    up = R e_y, heading yaw from the forward axis R e_x (as ``simulator.heading_matrix``)."""
+    e = np.atleast_2d(euler_zxy)
+    ct, st = np.cos(e[:, 0]), np.sin(e[:, 0])
+    cl, sl = np.cos(e[:, 1]), np.sin(e[:, 1])
+    cr, sr = np.cos(e[:, 2]), np.sin(e[:, 2])
+    up_x, up_y, up_z = -st * cl, ct * cl, sl
+    yaw = np.arctan2(cl * sr, ct * cr - st * sl * sr)
     c, s = np.cos(yaw), np.sin(yaw)
-    up = R[:, :, 1]
-    # world -> heading: rotate by -yaw about y (as simulator.heading_matrix)
-    return np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
+    # world -> heading: rotate by -yaw about y
+    return np.stack([c * up_x - s * up_z, up_y, s * up_x + c * up_z], axis=1)

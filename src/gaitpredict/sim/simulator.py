@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from mujoco import rollout as mj_rollout
 
 from gaitpredict import coordinates as C
 from gaitpredict.curves.curveset import CurveSet
@@ -27,6 +28,7 @@ from gaitpredict.model import skeleton
 from gaitpredict.sim import reference
 
 _SENS_GRF = {"r": 0, "l": 4}  # found, fx, fy, fz per foot: net force of the foot on the floor (world)
+_SENS_VERTICAL = [_SENS_GRF["r"] + 2, _SENS_GRF["l"] + 2]  # vertical (world y) force columns
 _SENS_FALL_START = 8
 _SENS_FALL = slice(8, 14)
 _SENS_LEGS = 14
@@ -52,6 +54,9 @@ class SimConfig:
     #: Give up ("stalled") when no right heel strike happens for this many reference stride times
     #: (plus one stride, to allow for a start mid-cycle).
     max_stall_strides: float = 2.0
+    #: Control intervals per scan of the gait events in ``Simulator.run`` (speed only: the
+    #: outcome is identical for any value).
+    scan_intervals: int = 8
 
 
 @dataclass
@@ -155,6 +160,13 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
         self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
+        # One control interval's physics steps run in C (mujoco.rollout), from the full physics
+        # state plus the solver's warm start: bit-identical to calling mj_step in a loop.
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.nstate = mujoco.mj_stateSize(self.model, self._spec)
+        self._roller = mj_rollout.Rollout(nthread=0)
+        self._state0 = np.empty((1, self.nstate))
+        self._warm0 = np.empty((1, self.model.nv))
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
@@ -208,11 +220,12 @@ class Simulator:
         self._targets_ready = 0
         self._extend_targets(1)
         self.reset(curves, start_phase)
-        self.qpos_log = np.empty((nstep, self.model.nq))
+        self.state_log = np.empty((nstep, self.nstate))  # full physics state after every step
+        self.qpos_log = self.state_log[:, 1:1 + self.model.nq]  # (time, qpos, qvel, ...)
         self.sens_log = np.empty((nstep, self.model.nsensordata))
-        self.torque = 0.0
-        self.tracker = GaitEvents(self.cfg, self.dt, start_phase)
-        self.steps = 0
+        self.torque_log = np.zeros(nstep // sub)  # summed |torque| at the end of each interval
+        self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
+        self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
 
     @property
@@ -243,39 +256,73 @@ class Simulator:
         return self.observation(self.targets[self.steps], self.phase % 1.0, out, self.ref_pelvis[self.steps])
 
     def advance(self, correction: np.ndarray) -> str:
-        """Run one control interval with a joint-target ``correction`` (23,) in rad; returns the
-        failure cause ("" while walking)."""
+        """Run one control interval with a joint-target ``correction`` (23,) in rad and its gait
+        events; returns the failure cause ("" while walking)."""
+        if self._step(correction):
+            self._scan(cycles=None, stop_on_failure=True)
+        elif not self.failure:
+            self.failure, self.failure_time = "diverged", self.steps * self.dt
+        return self.failure
+
+    def _step(self, correction: np.ndarray) -> bool:
+        """Physics of one control interval (no events); False (nothing stepped) when the correction
+        is not finite."""
         m, d = self.model, self.data
         i0, sub = self.steps, self.cfg.control_substeps
-        if not np.isfinite(correction).all():
-            self.failure, self.failure_time = "diverged", i0 * self.dt
-            return self.failure
+        if not math.isfinite(float(correction.sum())):
+            return False
         self._extend_targets(i0 + sub)
         block = self.targets[i0:i0 + sub] + correction
-        qpos, sens, ctrl = self.qpos_log, self.sens_log, d.ctrl
-        for k in range(sub):
-            ctrl[:] = block[k]
-            mujoco.mj_step(m, d)
-            qpos[i0 + k] = d.qpos
-            sens[i0 + k] = d.sensordata
+        mujoco.mj_getState(m, d, self._state0[0], self._spec)
+        self._warm0[0] = d.qacc_warmstart
+        self._roller.rollout([m], [d], self._state0, block[None], nstep=sub, skip_checks=True,
+                             initial_warmstart=self._warm0, state=self.state_log[None, i0:i0 + sub],
+                             sensordata=self.sens_log[None, i0:i0 + sub])
         self.steps = i0 + sub
         self.last_torque_sum = float(np.abs(d.actuator_force).sum())
-        self.torque += self.last_torque_sum * sub * self.dt
-        failure, t = self.tracker.update(sens[i0:self.steps], i0, d, qpos[self.steps - 1])
-        if not failure and self.tracker.stalled(self.steps * self.dt, self.curves.stride_time_s):
-            failure, t = "stalled", self.steps * self.dt
-        self.failure, self.failure_time = failure, t
-        return failure
+        self.torque_log[i0 // sub] = self.last_torque_sum
+        return True
+
+    def _scan(self, *, cycles: int | None, stop_on_failure: bool) -> bool:
+        """Gait events of the intervals stepped since the last scan. Records the first failure;
+        returns True when the run ends (a failure with ``stop_on_failure``, or ``cycles`` cycles),
+        with the run cut back to the end of the interval where it ended, so the outcome does not
+        depend on how many intervals one scan covers."""
+        a, b, sub = self._scanned, self.steps, self.cfg.control_substeps
+        self._scanned = b
+        if b == a:
+            return False
+        tr = self.tracker
+        failure, t, interval = tr.scan(self.sens_log[a:b], self.state_log[a:b], a, sub, self.curves.stride_time_s)
+        done_at = None  # last step (exclusive) of the run when it ends in this block
+        if cycles is not None and tr.cycles_completed >= cycles:
+            done_at = a + ((tr.cycle_end_step(cycles) - a) // sub + 1) * sub
+        if failure and not self.failure:
+            fail_end = a + (interval + 1) * sub
+            if stop_on_failure and (done_at is None or fail_end <= done_at):
+                self.failure, self.failure_time = failure, t
+                self._cut(fail_end, strikes_until=fail_end - sub if failure == "diverged" else fail_end)
+                return True
+            if done_at is None or fail_end <= done_at:
+                self.failure, self.failure_time = failure, t
+        if done_at is not None:
+            self._cut(done_at, strikes_until=done_at)
+            return True
+        return False
+
+    def _cut(self, end_step: int, *, strikes_until: int) -> None:
+        self.steps = self._scanned = end_step
+        self.tracker.truncate((strikes_until + 0.5) * self.dt)
 
     def rollout(self) -> Rollout:
         """The artefact of the run so far."""
-        n = self.steps
+        n, sub = self.steps, self.cfg.control_substeps
         return Rollout(start_phase=self.start_phase, period_s=self.curves.stride_time_s, dt_s=self.dt,
                        cycles_completed=self.tracker.cycles_completed, failure=self.failure,
                        failure_time_s=self.failure_time, heel_strikes_s=self.tracker.heel_strikes_s,
                        qpos=self.qpos_log[:n].copy(),
-                       grf_vertical_n=-self.sens_log[:n, [_SENS_GRF["r"] + 2, _SENS_GRF["l"] + 2]],
-                       torque_abs_sum_nm_s=self.torque, steps=n)
+                       grf_vertical_n=-self.sens_log[:n, _SENS_VERTICAL],
+                       torque_abs_sum_nm_s=float(self.torque_log[:n // sub].sum() * sub * self.dt), steps=n)
 
     def run(self, curves: CurveSet, *, start_phase: float = 0.0, cycles: int = 15, policy=None,
             max_seconds: float | None = None, stop_on_failure: bool = True) -> Rollout:
@@ -283,6 +330,8 @@ class Simulator:
 
         ``policy(obs) -> action`` in [-1, 1]^23, scaled by ``max_correction_rad``; None: open loop.
         ``stop_on_failure=False`` keeps stepping to the horizon (benchmarks), failure still recorded.
+        Gait events are scanned every ``SimConfig.scan_intervals`` control intervals (the result
+        is the same for any value, tested).
         """
         horizon = max_seconds if max_seconds is not None else (
             (cycles + 1 - start_phase % 1.0) * curves.stride_time_s + 0.5)
@@ -290,70 +339,108 @@ class Simulator:
         correction = np.zeros(23)
         obs = np.empty(self.obs_size)
         scale = self.cfg.max_correction_rad
-        first_failure = ("", 0.0)
+        every = self.cfg.scan_intervals * self.cfg.control_substeps
         while not self.exhausted:
             if policy is not None:
                 correction = scale * np.clip(policy(self.observe(obs)), -1.0, 1.0)
-            failed = self.advance(correction)
-            if failed and not first_failure[0]:
-                first_failure = (self.failure, self.failure_time)
-            if (failed and stop_on_failure) or self.tracker.cycles_completed >= cycles:
+            if not self._step(correction):  # a non-finite correction: diverged, unless it ended before
+                if not self._scan(cycles=cycles, stop_on_failure=stop_on_failure) and not self.failure:
+                    self.failure, self.failure_time = "diverged", self.steps * self.dt
                 break
-        self.failure, self.failure_time = first_failure
+            if (self.steps - self._scanned >= every or self.exhausted) and \
+                    self._scan(cycles=cycles, stop_on_failure=stop_on_failure):
+                break
         return self.rollout()
 
 
 class GaitEvents:
-    """Heel strikes, cycle count, falls, leg collisions and divergence from per-step sensor rows."""
+    """Heel strikes, cycle count, falls, leg collisions, divergence and stalls from the sensor and
+    state rows of whole control intervals."""
 
-    def __init__(self, cfg: SimConfig, dt: float, start_phase: float):
+    def __init__(self, cfg: SimConfig, dt: float, start_phase: float, nq: int, nv: int):
         self.cfg, self.dt = cfg, dt
         self.heel_strikes_s: dict[str, list[float]] = {"r": [], "l": []}
         self.in_contact = {"r": True, "l": True}
         self.last_off_s = {"r": -1.0, "l": -1.0}
         # A run starting at phase 0 begins at a right heel strike: that is cycle 1's start.
         self.started = start_phase % 1.0 < 1e-9
-        self._badqacc = 0
+        self._q = slice(1, 1 + nq)  # state row layout: time, qpos, qvel, ...
+        self._qv = slice(1, 1 + nq + nv)
+        self._v = slice(1 + nq, 1 + nq + nv)
 
     @property
     def cycles_completed(self) -> int:
         n = len(self.heel_strikes_s["r"])
         return n if self.started else max(n - 1, 0)
 
-    def stalled(self, now_s: float, period: float) -> bool:
-        last = self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
-        return now_s - last > self.cfg.max_stall_strides * period + period
+    def cycle_end_step(self, cycles: int) -> int:
+        """Physics step index of the right heel strike that completes cycle number ``cycles``."""
+        t = self.heel_strikes_s["r"][cycles - 1 if self.started else cycles]
+        return int(round(t / self.dt)) - 1
 
-    def update(self, rows: np.ndarray, first_step: int, data: mujoco.MjData, last_qpos: np.ndarray):
-        """Process the sensor rows of one control interval; returns (failure, time) or ("", 0)."""
+    def truncate(self, until_s: float) -> None:
+        """Forget heel strikes after ``until_s``."""
+        for side in ("r", "l"):
+            self.heel_strikes_s[side] = [t for t in self.heel_strikes_s[side] if t <= until_s]
+
+    def scan(self, sens: np.ndarray, state: np.ndarray, first_step: int, sub: int, period_s: float):
+        """Process steps ``first_step`` .. ``first_step + n - 1`` (whole intervals of ``sub`` steps):
+        sensor rows and full physics state rows (time, qpos, qvel, ...).
+
+        Returns (failure, time_s, interval) of the first failure ("" when none; interval = index
+        within the block). Within an interval, divergence comes first (NaN or exploding speeds at
+        its end, or MuJoCo's own reset after bad accelerations, seen as time going back), then a
+        fall or leg collision (first touching row), then the pelvis height, then a stall.
+        """
         cfg, dt = self.cfg, self.dt
-        n = rows.shape[0]
-        # MuJoCo resets the state itself when accelerations blow up (mjWARN_BADQACC) or a control
-        # is not finite (mjWARN_BADCTRL): both count as divergence, like NaNs or exploding speeds.
-        if (not np.all(np.isfinite(last_qpos)) or np.max(np.abs(data.qvel)) > cfg.max_speed
-                or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > self._badqacc
-                or data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number > 0):
-            return "diverged", (first_step + n) * dt
-        for side, col in _SENS_GRF.items():
-            on = rows[:, col + 2] < -cfg.contact_threshold_n
-            prev = self.in_contact[side]
-            if on.all() if prev else not on.any():
-                continue  # no change of contact within the interval
-            states = np.concatenate([[prev], on])
-            for k in np.flatnonzero(states[1:] != states[:-1]):
+        n = sens.shape[0]
+        m = n // sub
+        ends = state[sub - 1::sub]
+        candidates = []  # (interval, priority, failure, time)
+        x = ends[:, self._qv]
+        if (not math.isfinite(float(x.sum())) or np.abs(ends[:, self._v]).max() > cfg.max_speed
+                or state[-1, 0] < (first_step + n - 0.5) * dt):
+            bad = (~np.isfinite(x).all(axis=1)) | (np.abs(np.nan_to_num(ends[:, self._v], nan=0.0)).max(axis=1)
+                                                   > cfg.max_speed)
+            back = state[:, 0] < (first_step + 0.5 + np.arange(n)) * dt
+            bad |= back.reshape(m, sub).any(axis=1)
+            i = int(np.flatnonzero(bad)[0])
+            candidates.append((i, 0, "diverged", (first_step + (i + 1) * sub) * dt))
+        last_before = self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
+        on = sens[:, _SENS_VERTICAL] < -cfg.contact_threshold_n  # (n x 2): right, left
+        counts = on.sum(axis=0).tolist()
+        for col, side in enumerate(("r", "l")):
+            if counts[col] == (n if self.in_contact[side] else 0):
+                continue  # no change of contact within the block
+            states = np.concatenate([[self.in_contact[side]], on[:, col]])
+            for k in np.flatnonzero(states[1:] != states[:-1]).tolist():
                 t = (first_step + 1 + k) * dt
-                if on[k]:
+                if states[k + 1]:
                     if self.last_off_s[side] >= 0 and t - self.last_off_s[side] >= cfg.min_swing_s:
                         self.heel_strikes_s[side].append(t)
                 else:
                     self.last_off_s[side] = t
-            self.in_contact[side] = bool(on[-1])
-        if rows[:, _SENS_FALL_START:].any():
-            bad = np.flatnonzero(rows[:, _SENS_FALL].max(axis=1) > 0)
-            legs = np.flatnonzero(rows[:, _SENS_LEGS] > 0)
-            kb = bad[0] if bad.size else n
-            kl = legs[0] if legs.size else n
-            return ("fall", (first_step + 1 + kb) * dt) if kb <= kl else ("leg_collision", (first_step + 1 + kl) * dt)
-        if last_qpos[1] < cfg.min_pelvis_height_m:
-            return "fall", (first_step + n) * dt
-        return "", 0.0
+            self.in_contact[side] = bool(states[-1])
+        if sens[:, _SENS_FALL_START:].any():
+            bad = np.flatnonzero(sens[:, _SENS_FALL].max(axis=1) > 0)
+            legs = np.flatnonzero(sens[:, _SENS_LEGS] > 0)
+            kb = int(bad[0]) if bad.size else n
+            kl = int(legs[0]) if legs.size else n
+            k, what = (kb, "fall") if kb <= kl else (kl, "leg_collision")
+            candidates.append((k // sub, 1, what, (first_step + 1 + k) * dt))
+        low = ends[:, 2] < cfg.min_pelvis_height_m  # qpos[1]: pelvis height
+        if low.any():
+            i = int(np.flatnonzero(low)[0])
+            candidates.append((i, 2, "fall", (first_step + (i + 1) * sub) * dt))
+        limit = cfg.max_stall_strides * period_s + period_s
+        strikes = self.heel_strikes_s["r"]
+        for i in range(m if (first_step + n) * dt - last_before > limit else 0):
+            now = (first_step + (i + 1) * sub) * dt
+            last = max([0.0] + [t for t in strikes[-8:] if t <= now + 0.5 * dt])
+            if now - last > limit:
+                candidates.append((i, 3, "stalled", now))
+                break
+        if not candidates:
+            return "", 0.0, m
+        i, _, what, t = min(candidates)
+        return what, t, i
