@@ -2,6 +2,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from gaitpredict import coordinates as C
+from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy
 from gaitpredict.policy.ppo import PPOConfig, Trainer
 from gaitpredict.policy.toy import ToyTrackingEnv
@@ -75,3 +77,34 @@ def test_shipped_policy_walks_the_training_cycles():
     table = evaluate_policy(shipped_policy(), cycles=15)
     failed = [r for r in table["rows"] if r["set"] == "train" and not r["success"]]
     assert not failed, failed
+
+
+def test_stiff_knee_episodes_brace_the_knee_and_clip_the_reference(library):
+    from gaitpredict.policy.env import EnvConfig, ImitationEnv
+
+    env = ImitationEnv(library[:1], EnvConfig(stiff_knee_share=1.0, stiff_knee_peak_deg=(20.0, 20.0),
+                                              stiff_knee_margin_deg=(5.0, 5.0)))
+    env.reset(seed=1)
+    knee = C.ACTUATED.index("knee_angle_r")
+    assert np.degrees(-env.sim.model.jnt_range[env.sim._knee, 0]) == pytest.approx(20.0)
+    assert np.degrees(-env.reference.table[:, knee].min()) <= 25.0 + 1e-6  # reference clipped at 20 + 5
+    plain = ImitationEnv(library[:1])
+    plain.reset(seed=1)
+    assert np.degrees(-plain.sim.model.jnt_range[plain.sim._knee, 0]) == pytest.approx(120.0, abs=0.01)
+
+
+def test_training_can_start_from_a_policy(tmp_path):
+    cfg = PPOConfig(task="toy", total_steps=1024, n_workers=1, envs_per_worker=8, rollout_steps=128, minibatch=256,
+                    hidden=(16, 16), checkpoint_every_s=1e9)
+    Trainer(cfg, tmp_path / "a", progress=False).train()
+    first = NumpyPolicy.load(tmp_path / "a" / "policy.npz")
+    from dataclasses import replace
+
+    warm = Trainer(replace(cfg, init_from=str(tmp_path / "a" / "policy.npz")), tmp_path / "b", progress=False)
+    warm.load_networks(tmp_path / "a" / "policy.npz")
+    again = warm.export()
+    for w0, w1 in zip(first.weights, again.weights):
+        np.testing.assert_allclose(w0, w1, atol=1e-7)
+    np.testing.assert_allclose(again.obs_std, first.obs_std, rtol=1e-9)
+    with pytest.raises(GaitError, match="do not match"):
+        Trainer(replace(cfg, hidden=(8,)), tmp_path / "c", progress=False).load_networks(tmp_path / "a" / "policy.npz")

@@ -110,6 +110,14 @@ def stiff_knee(n_control: int = 8, *, phase_shift: bool = False) -> Modification
     ), n_control=n_control, phase_shift=phase_shift)
 
 
+def knee_clip_offsets(curves: CurveSet, peak_flexion_deg: float, side: str = "r") -> np.ndarray:
+    """Knee control-value offsets (deg, one per control point) that clip the knee curve's flexion
+    at ``peak_flexion_deg``: knee_angle is negative in flexion and a NURBS curve stays within its
+    control values (convex hull), so the curve's peak is at most the clip."""
+    knee = curves.values[curves.coordinate_names.index(f"knee_angle_{side}")]
+    return np.degrees(np.maximum(knee, -np.radians(peak_flexion_deg)) - knee)
+
+
 PRESETS = {"stiff_knee": stiff_knee}
 
 

@@ -7,11 +7,13 @@ every actuated joint's target, in [-1, 1] (scaled by ``SimConfig.max_correction_
 episode draws a training cycle and a start phase at random (reference state initialisation) and
 ends early on a fall or a leg collision.
 
-Augmentation (``stiff_knee_share`` > 0): that share of the episodes tracks a stiff-knee variant of
-the drawn cycle instead: the right knee's control values clipped to a peak flexion drawn in
-``stiff_knee_peak_deg`` and the other coordinates of the stiff-knee modification space offset at
-random within ``stiff_knee_offset_share`` of their bounds. A policy trained so has seen the
-references the stiff-knee prediction proposes, and the compensations that keep them walking.
+Augmentation (``stiff_knee_share`` > 0): that share of the episodes walks with a right-knee brace
+(flexion stopped at an angle drawn in ``stiff_knee_peak_deg``) and tracks a stiff-knee variant of
+the drawn cycle: the right knee's control values clipped at the brace angle plus a margin drawn in
+``stiff_knee_margin_deg``, and the other coordinates of the stiff-knee modification space offset
+at random within ``stiff_knee_offset_share`` of their bounds. A policy trained so has met the
+brace and the references the stiff-knee prediction proposes, and learnt compensations that keep
+them walking.
 """
 
 from __future__ import annotations
@@ -37,8 +39,10 @@ class EnvConfig:
     episode_s: float = 10.0
     #: Share of episodes on a random stiff-knee variant of the drawn cycle (0: plain imitation).
     stiff_knee_share: float = 0.0
-    #: Range of the variant's right-knee peak flexion (deg).
-    stiff_knee_peak_deg: tuple[float, float] = (10.0, 60.0)
+    #: Range of the brace angle (deg of right-knee flexion).
+    stiff_knee_peak_deg: tuple[float, float] = (15.0, 35.0)
+    #: Range of the reference knee's peak flexion beyond the brace angle (deg).
+    stiff_knee_margin_deg: tuple[float, float] = (0.0, 20.0)
     #: The other stiff-knee coordinates move uniformly within this share of their bounds.
     stiff_knee_offset_share: float = 0.3
 
@@ -66,19 +70,16 @@ class ImitationEnv(gym.Env):
         self.clip_index = 0
         self.reference = self.refs[0]
 
-    def stiff_knee_variant(self, curves: CurveSet, rng: np.random.Generator) -> CurveSet:
-        """A random stiff-knee variant of ``curves`` (see the module docstring)."""
-        from gaitpredict.curves.modification import stiff_knee
+    def stiff_knee_variant(self, curves: CurveSet, brace_deg: float, rng: np.random.Generator) -> CurveSet:
+        """A random stiff-knee variant of ``curves`` for a brace at ``brace_deg`` (module docstring)."""
+        from gaitpredict.curves.modification import knee_clip_offsets, stiff_knee
 
         space = stiff_knee(curves.n_control)
         lo, hi = space.bounds()
         share = self.cfg.stiff_knee_offset_share
         vec = np.clip(share * (hi - lo) / 2 * rng.uniform(-1.0, 1.0, space.size), lo, hi)
         k = space.labels().index("knee_angle_r[0]")
-        knee = curves.values[curves.coordinate_names.index("knee_angle_r")]
-        peak = np.radians(rng.uniform(*self.cfg.stiff_knee_peak_deg))
-        # knee_angle < 0 in flexion; the curve stays within its control values (convex hull)
-        vec[k:k + space.n_control] = np.degrees(np.maximum(knee, -peak) - knee)
+        vec[k:k + space.n_control] = knee_clip_offsets(curves, brace_deg + rng.uniform(*self.cfg.stiff_knee_margin_deg))
         return space.apply(curves, vec, name=f"{curves.name}+stiff")
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -89,8 +90,12 @@ class ImitationEnv(gym.Env):
         curves = self.curves[self.clip_index]
         self.reference = self.refs[self.clip_index]
         if self.cfg.stiff_knee_share > 0 and rng.random() < self.cfg.stiff_knee_share:
-            curves = self.stiff_knee_variant(curves, rng)
+            brace = float(rng.uniform(*self.cfg.stiff_knee_peak_deg))
+            curves = self.stiff_knee_variant(curves, brace, rng)
             self.reference = R.ReferenceFeatures(self.sim.model, curves)
+            self.sim.set_knee_brace(brace)
+        else:
+            self.sim.set_knee_brace(self.cfg.sim.knee_brace_deg)
         self.sim.start(curves, start_phase=phase, max_seconds=self.cfg.episode_s)
         return self.sim.observe(self._obs).copy(), {"clip": self.clip_index}
 

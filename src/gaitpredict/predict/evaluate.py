@@ -10,7 +10,7 @@ import numpy as np
 
 from gaitpredict import config as config_util
 from gaitpredict.curves.curveset import CurveSet, default_library
-from gaitpredict.curves.modification import ModificationSpace, preset
+from gaitpredict.curves.modification import ModificationSpace, knee_clip_offsets, preset
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
@@ -19,9 +19,13 @@ from gaitpredict.sim.simulator import Rollout, SimConfig, Simulator
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """What is simulated: the reference cycle, the policy, the modification space, the objective."""
+    """What is simulated: the reference cycle, the policy, the modification space, the objective.
 
-    sim: SimConfig = field(default_factory=SimConfig)
+    The default is the knee brace: the right knee's flexion stops at 20 deg in the simulation
+    itself (``sim.knee_brace_deg``; ``none`` simulates no device, the paper's set-up, where only the
+    objective asks for the limit)."""
+
+    sim: SimConfig = field(default_factory=lambda: SimConfig(knee_brace_deg=20.0))
     objective: O.ObjectiveConfig = field(default_factory=O.ObjectiveConfig)
     #: A built-in library cycle ("C0-1" .. "C0-11") or a CurveSet .npz path.
     reference: str = "C0-1"
@@ -47,6 +51,23 @@ def load_policy(spec: str) -> NumpyPolicy:
 
 def space_of(cfg: ScenarioConfig) -> ModificationSpace:
     return preset(cfg.preset, phase_shift=cfg.phase_shift)
+
+
+def start_vector(cfg: ScenarioConfig) -> np.ndarray:
+    """Where the search starts (physical units): the reference itself, except that with a knee
+    brace the right knee's control values are clipped at the brace angle (a reference the braced
+    leg can follow)."""
+    space = space_of(cfg)
+    vec = np.zeros(space.size)
+    brace = cfg.sim.knee_brace_deg
+    labels = space.labels()
+    if brace is not None and "knee_angle_r[0]" in labels:
+        ref = load_reference(cfg.reference)
+        lo, hi = space.bounds()
+        k = labels.index("knee_angle_r[0]")
+        sl = slice(k, k + space.n_control)
+        vec[sl] = np.clip(knee_clip_offsets(ref, brace), lo[sl], hi[sl])
+    return vec
 
 
 class Context:

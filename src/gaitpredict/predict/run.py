@@ -95,7 +95,7 @@ class PredictionRun:
         return self.lo + np.clip(np.asarray(x, dtype=float), 0.0, 1.0) * (self.hi - self.lo)
 
     def x0(self) -> np.ndarray:
-        return (0.0 - self.lo) / (self.hi - self.lo)
+        return (E.start_vector(self.cfg.scenario) - self.lo) / (self.hi - self.lo)
 
     def _new_es(self, restart: int, popsize: int) -> cma.CMAEvolutionStrategy:
         cfg = self.cfg

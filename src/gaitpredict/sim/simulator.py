@@ -15,6 +15,7 @@ an exception.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -54,6 +55,10 @@ class SimConfig:
     #: Give up ("stalled") when no right heel strike happens for this many reference stride times
     #: (plus one stride, to allow for a start mid-cycle).
     max_stall_strides: float = 2.0
+    #: Right-knee brace: knee flexion stops at this angle (deg), a stiff joint limit; None: no brace.
+    knee_brace_deg: float | None = None
+    #: Time constant of the brace's stop (s; MuJoCo solref): penetration under load below 1 deg.
+    knee_brace_stiffness_s: float = 0.005
     #: Control intervals per scan of the gait events in ``Simulator.run`` (speed only: the
     #: outcome is identical for any value).
     scan_intervals: int = 8
@@ -156,7 +161,7 @@ class Simulator:
 
     def __init__(self, cfg: SimConfig = SimConfig()):
         self.cfg = cfg
-        self.model = skeleton.load_model(cfg.model)
+        self.model = copy.deepcopy(skeleton.load_model(cfg.model))  # its own: the brace edits it
         self.data = mujoco.MjData(self.model)
         self.dt = self.model.opt.timestep
         self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
@@ -167,6 +172,19 @@ class Simulator:
         self._roller = mj_rollout.Rollout(nthread=0)
         self._state0 = np.empty((1, self.nstate))
         self._warm0 = np.empty((1, self.model.nv))
+        self._knee = self.model.joint("knee_angle_r").id
+        self._knee_range = self.model.jnt_range[self._knee].copy()
+        self._knee_solref = self.model.jnt_solref[self._knee].copy()
+        self.set_knee_brace(cfg.knee_brace_deg)
+
+    def set_knee_brace(self, flexion_deg: float | None) -> None:
+        """Brace the right knee: flexion stops at ``flexion_deg`` (None: the anatomical range)."""
+        m, j = self.model, self._knee
+        m.jnt_range[j] = self._knee_range
+        m.jnt_solref[j] = self._knee_solref
+        if flexion_deg is not None:
+            m.jnt_range[j, 0] = max(-math.radians(flexion_deg), self._knee_range[0])  # < 0 in flexion
+            m.jnt_solref[j] = (self.cfg.knee_brace_stiffness_s, 1.0)
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
