@@ -43,6 +43,34 @@ def bare_steps_per_s(_=None, seconds: float = 3.0) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def environments_alone(seconds: float = 4.0) -> dict:
+    """One process: 16 environments stepped by ``step_envs`` with the shipped policy's actions
+    (plus exploration noise; inference not timed) vs bare mj_step of the same model."""
+    import numpy as np
+
+    from gaitpredict.policy.env import step_envs
+    from gaitpredict.policy.mlp import shipped_policy
+    from gaitpredict.policy.ppo import make_envs
+
+    envs = make_envs("imitation", "1-8", PPOConfig().env, 16)
+    policy = shipped_policy()
+    obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(envs)])
+    rng = np.random.default_rng(0)
+    stepped, busy = 0, 0.0
+    while busy < seconds:
+        actions = policy(obs) + 0.3 * rng.standard_normal((16, 23))
+        t0 = time.perf_counter()
+        obs, _, term, trunc, _, _ = step_envs(envs, actions)
+        for i in np.flatnonzero(term | trunc):
+            obs[i] = envs[i].reset()[0]
+        busy += time.perf_counter() - t0
+        stepped += 16
+    rate = stepped / busy
+    limit = bare_steps_per_s(seconds=seconds) / PPOConfig().env.sim.control_substeps
+    return {"policy_steps_per_s": round(rate, 1), "physics_limit_one_core": round(limit, 1),
+            "fraction_of_physics_limit": round(rate / limit, 3)}
+
+
 def collection(init_from: str) -> tuple[dict, PPOConfig]:
     """Median policy steps/s of data collection, end to end, and PPO update samples/s."""
     cfg = PPOConfig(total_steps=6 * 4096, n_workers=2, envs_per_worker=16, rollout_steps=128, checkpoint_every_s=1e9,
@@ -62,6 +90,7 @@ def collection(init_from: str) -> tuple[dict, PPOConfig]:
 def main() -> None:
     with mp.get_context("spawn").Pool(2) as pool:
         bare = sum(pool.map(bare_steps_per_s, range(2)))
+    alone = environments_alone()
     walking, cfg = collection("shipped")
     fresh, _ = collection("")
     with mp.get_context("spawn").Pool(2) as pool:  # again after the runs: the machine is shared
@@ -78,6 +107,7 @@ def main() -> None:
         "physics_limit_policy_steps_per_s": round(limit, 1),
         "walking": {**walking, "fraction_of_physics_limit": round(walking["collection_policy_steps_per_s"] / limit, 3)},
         "from_scratch": {**fresh, "fraction_of_physics_limit": round(fresh["collection_policy_steps_per_s"] / limit, 3)},
+        "environments_alone_one_process": alone,
         "ppo_update_epochs": cfg.epochs,
         "targets": {"policy_steps_per_s_min": 3000, "fraction_of_physics_limit_min": 0.8},
         "stock_sb3_reference_steps_per_s": 488,

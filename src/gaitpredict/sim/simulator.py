@@ -351,8 +351,9 @@ class Simulator:
         Gait events are scanned every ``SimConfig.scan_intervals`` control intervals (the result
         is the same for any value, tested).
         """
-        horizon = max_seconds if max_seconds is not None else (
-            (cycles + 1 - start_phase % 1.0) * curves.stride_time_s + 0.5)
+        # Room for strides up to 50 % slower than the reference: a run ends at N cycles, a fall or a
+        # stall (no right heel strike for max_stall_strides), rarely at the horizon.
+        horizon = max_seconds if max_seconds is not None else (cycles + 1) * curves.stride_time_s * 1.5
         self.start(curves, start_phase=start_phase, max_seconds=horizon)
         correction = np.zeros(23)
         obs = np.empty(self.obs_size)
