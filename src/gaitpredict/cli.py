@@ -197,7 +197,9 @@ def cmd_train(args) -> int:
 def cmd_evaluate_policy(args) -> int:
     from gaitpredict.policy.evaluation import evaluate_policy
 
-    table = evaluate_policy(_policy_arg(args.policy), cycles=args.cycles)
+    if args.brace is not None and not 0.0 < args.brace < 120.0:
+        raise GaitError(f"--brace {args.brace}: expected a knee flexion angle in (0, 120) deg")
+    table = evaluate_policy(_policy_arg(args.policy), cycles=args.cycles, knee_brace_deg=args.brace)
     if args.json:
         print(json.dumps(table, indent=1))
     else:
@@ -350,6 +352,8 @@ def _add_stage_commands(sub) -> None:
     e = sub.add_parser("evaluate-policy", help="walk test of a policy on all 11 C0 cycles")
     e.add_argument("policy", help="'shipped' or a policy .npz")
     e.add_argument("--cycles", type=int, default=15)
+    e.add_argument("--brace", type=float, default=None, metavar="DEG",
+                   help="brace the right knee at DEG flexion and clip each reference's knee there")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate_policy)
 

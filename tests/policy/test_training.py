@@ -108,3 +108,19 @@ def test_training_can_start_from_a_policy(tmp_path):
     np.testing.assert_allclose(again.obs_std, first.obs_std, rtol=1e-9)
     with pytest.raises(GaitError, match="do not match"):
         Trainer(replace(cfg, hidden=(8,)), tmp_path / "c", progress=False).load_networks(tmp_path / "a" / "policy.npz")
+
+
+def test_fine_tune_chain_is_recorded_with_its_commands(tmp_path):
+    from dataclasses import replace
+
+    from gaitpredict.policy.ship import stages
+
+    cfg = PPOConfig(task="toy", total_steps=1024, n_workers=1, envs_per_worker=8, rollout_steps=128, minibatch=256,
+                    hidden=(16, 16), checkpoint_every_s=1e9)
+    Trainer(cfg, tmp_path / "base", progress=False).train()
+    tune = replace(cfg, init_from=str(tmp_path / "base" / "checkpoint.pt"), learning_rate=1e-4)
+    Trainer(tune, tmp_path / "tune", progress=False).train()
+    chain = stages(tmp_path / "tune")
+    assert [s["run"] for s in chain] == ["base", "tune"]
+    assert "--set learning_rate=0.0001" in chain[1]["command"] and "--set init_from=" in chain[1]["command"]
+    assert "init_from" not in chain[0]["command"] and chain[0]["samples"] == 1024

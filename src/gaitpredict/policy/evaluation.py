@@ -20,17 +20,35 @@ def tracking_rms_deg(rollout, curves) -> float:
     return float(np.degrees(np.sqrt(np.mean(err**2))))
 
 
-def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), library=None) -> dict:
-    """A row per C0 cycle: walked cycles, success, failure, tracking RMS; and success counts."""
+def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), library=None,
+                    knee_brace_deg: float | None = None) -> dict:
+    """A row per C0 cycle: walked cycles, success, failure, tracking RMS; and success counts.
+
+    With ``knee_brace_deg`` the right knee is braced at that flexion and each reference's knee
+    curve is clipped there (the stiff-knee prediction's starting point); rows add the right
+    knee's peak flexion."""
+    from dataclasses import replace
+
+    from gaitpredict.curves.modification import knee_clip_offsets
+
     library = library or default_library()
-    sim = Simulator(cfg)
+    sim = Simulator(replace(cfg, knee_brace_deg=knee_brace_deg))
     rows = []
     for k, curves in enumerate(library):
+        if knee_brace_deg is not None:
+            j = curves.coordinate_names.index("knee_angle_r")
+            values = curves.values.copy()
+            values[j] += np.radians(knee_clip_offsets(curves, knee_brace_deg))
+            curves = curves.derived(name=curves.name, positions=curves.positions, values=values, changed=[j])
         r = sim.run(curves, start_phase=0.0, cycles=cycles, policy=policy)
         ok = r.success and r.cycles_completed >= cycles
-        rows.append({"cycle": curves.name, "set": "train" if k in TRAINING else "held-out",
-                     "cycles_walked": r.cycles_completed, "success": ok, "failure": r.failure or "-",
-                     "failure_time_s": round(r.failure_time_s, 3), "tracking_rms_deg": round(tracking_rms_deg(r, curves), 2)})
+        row = {"cycle": curves.name, "set": "train" if k in TRAINING else "held-out",
+               "cycles_walked": r.cycles_completed, "success": ok, "failure": r.failure or "-",
+               "failure_time_s": round(r.failure_time_s, 3), "tracking_rms_deg": round(tracking_rms_deg(r, curves), 2)}
+        if knee_brace_deg is not None:
+            knee = r.peak_knee_flexion_deg("r")
+            row["knee_peak_r_deg"] = round(float(knee.max()), 2) if knee.size else None
+        rows.append(row)
     train = [r for r in rows if r["set"] == "train"]
     held = [r for r in rows if r["set"] != "train"]
     return {"rows": rows, "cycles": cycles, "train_success": sum(r["success"] for r in train), "train_total": len(train),

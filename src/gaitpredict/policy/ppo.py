@@ -51,6 +51,9 @@ class PPOConfig:
     log_std_init: float = -1.2
     #: Final log std, reached linearly at total_steps (noise annealing).
     log_std_final: float = -1.8
+    #: Anneal over this many samples instead of total_steps (0: total_steps); lets a shorter run
+    #: follow a longer run's schedule exactly.
+    anneal_steps: int = 0
     checkpoint_every_s: float = 120.0
     torch_threads: int = 1
     #: Start from another run's checkpoint.pt or a policy .npz ("shipped": the shipped policy), e.g.
@@ -309,7 +312,7 @@ class Trainer:
         try:
             while self.steps < cfg.total_steps:
                 t_iter = time.perf_counter()
-                frac = self.steps / cfg.total_steps
+                frac = min(self.steps / (cfg.anneal_steps or cfg.total_steps), 1.0)
                 self.log_std.data.fill_(cfg.log_std_init + frac * (cfg.log_std_final - cfg.log_std_init))
                 obs_b = np.zeros((T, n, envs.obs.shape[1]))
                 act_b = np.zeros((T, n, self.n_act))

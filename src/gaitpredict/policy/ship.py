@@ -3,8 +3,10 @@
     python -m gaitpredict.policy.ship RUN
 
 copies ``RUN/policy.npz`` into ``gaitpredict/policy/shipped/`` with its training curve (PNG),
-``training.json`` (config, seed, samples, wall time, git hash, the command that regenerates it)
-and the walk test of ``evaluate-policy``.
+``training.json`` (every training stage: a run started from another run's checkpoint is a
+fine-tune, and the chain back to the run from scratch is followed; config, seed, samples, wall
+time, git hash, the commands that regenerate it) and the walk tests of ``evaluate-policy``
+(plain and with the knee brace).
 """
 
 from __future__ import annotations
@@ -14,28 +16,71 @@ import shutil
 import sys
 from pathlib import Path
 
+from gaitpredict import config as config_util
+from gaitpredict.errors import GaitError
 from gaitpredict.policy.evaluation import evaluate_policy
 from gaitpredict.policy.mlp import SHIPPED, NumpyPolicy
+from gaitpredict.policy.ppo import PPOConfig
 from gaitpredict.report.plots import plot_training
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def train_command(run_dir: Path, cfg: dict, samples: int) -> str:
+    """The ``gaitpredict train`` command of one stage (non-default settings as --set)."""
+    defaults = _flat(config_util.to_dict(PPOConfig()))
+    sets = [f"--set {k}={','.join(map(str, v)) if isinstance(v, list) else v}"
+            for k, v in _flat(cfg).items() if k not in ("clips", "seed", "total_steps") and defaults.get(k) != v]
+    cmd = f"gaitpredict train --clips {cfg['clips']} --seed {cfg['seed']} --steps {cfg['total_steps']} --run-dir {run_dir}"
+    cmd = " ".join([cmd, *sets])
+    if samples < cfg["total_steps"]:
+        cmd += f"  (stopped at the checkpoint after {samples} samples)"
+    return cmd
+
+
+def stages(run_dir: Path) -> list[dict]:
+    """The run and the runs it was started from, oldest first."""
+    out = []
+    while True:
+        info = json.loads((run_dir / "run.json").read_text())
+        policy = NumpyPolicy.load(run_dir / "policy.npz")
+        cfg = info["config"]
+        out.append({"run": run_dir.name, "samples": policy.meta["samples"], "wall_s": policy.meta["wall_s"],
+                    "git": info["git"], "config": cfg, "command": train_command(run_dir, cfg, policy.meta["samples"]),
+                    "metrics": run_dir / "metrics.csv"})
+        parent = cfg.get("init_from", "")
+        if not parent:
+            return out[::-1]
+        if parent == "shipped" or not Path(parent).name == "checkpoint.pt":
+            raise GaitError(f"{run_dir}: started from {parent!r}; only chains of checkpoint.pt can be packaged")
+        run_dir = Path(parent).parent
 
 
 def ship(run_dir: Path) -> Path:
     run_dir = Path(run_dir)
     policy = NumpyPolicy.load(run_dir / "policy.npz")
-    info = json.loads((run_dir / "run.json").read_text())
+    chain = stages(run_dir)
     out = SHIPPED.parent
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(run_dir / "policy.npz", SHIPPED)
-    plot_training(run_dir / "metrics.csv", out / "training_curve.png")
-    cfg = info["config"]
+    plot_training([s.pop("metrics") for s in chain], out / "training_curve.png")
+    info = json.loads((run_dir / "run.json").read_text())
     meta = {
-        "samples": policy.meta["samples"], "wall_s": policy.meta["wall_s"], "seed": cfg["seed"],
-        "trained_on": cfg["clips"], "git": info["git"], "versions": info["versions"], "config": cfg,
-        "command": (f"gaitpredict train --clips {cfg['clips']} --seed {cfg['seed']} --steps {cfg['total_steps']}"
-                    + ("" if policy.meta["samples"] >= cfg["total_steps"] else
-                       f"  (this policy: the checkpoint after {policy.meta['samples']} samples)")),
+        "samples": sum(s["samples"] for s in chain), "wall_s": round(sum(s["wall_s"] for s in chain), 1),
+        "seed": info["config"]["seed"], "trained_on": info["config"]["clips"], "versions": info["versions"],
+        "stages": chain,
+        "commands": [s["command"] for s in chain],
         "attribution": "trained by gaitpredict on reference curves derived from Falisse et al. (2019), MIT",
         "walk_test": evaluate_policy(policy),
+        "walk_test_braced_20deg": evaluate_policy(policy, knee_brace_deg=20.0),
     }
     (out / "training.json").write_text(json.dumps(meta, indent=1))
     return SHIPPED

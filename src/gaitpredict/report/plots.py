@@ -157,17 +157,25 @@ def plot_grf(sim_bw: np.ndarray, measured_bw: np.ndarray | None, path) -> Path:
     return _save(fig, path)
 
 
-def plot_training(csv_path, path) -> Path:
-    """PPO training curves: episode return, episode length, cycles walked per episode."""
+def plot_training(csv_paths, path) -> Path:
+    """PPO training curves: episode return, episode length, cycles walked per episode. Several
+    metrics files (a run and the fine-tunes that continued it) are drawn one after the other."""
     import csv
 
-    rows = list(csv.DictReader(open(csv_path)))
-    s = np.array([float(r["steps"]) for r in rows]) / 1e6
+    if isinstance(csv_paths, (str, Path)):
+        csv_paths = [csv_paths]
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.4))
-    for ax, key, title in zip(axes, ("charts/episode_return", "charts/episode_length_s", "charts/episode_cycles"),
-                              ("episode return", "episode length (s)", "gait cycles per episode")):
-        ax.plot(s, [float(r[key]) for r in rows])
+    offset = 0.0
+    for k, csv_path in enumerate(csv_paths):
+        rows = list(csv.DictReader(open(csv_path)))
+        s = offset + np.array([float(r["steps"]) for r in rows]) / 1e6
+        for ax, key in zip(axes, ("charts/episode_return", "charts/episode_length_s", "charts/episode_cycles")):
+            ax.plot(s, [float(r[key]) for r in rows], color=f"C{k}", label=Path(csv_path).parent.name)
+        offset = float(s[-1]) if len(s) else offset
+    for ax, title in zip(axes, ("episode return", "episode length (s)", "gait cycles per episode")):
         ax.set_title(title)
         ax.set_xlabel("policy steps (millions)")
         ax.grid(alpha=0.3)
+    if len(csv_paths) > 1:
+        axes[0].legend(fontsize=8)
     return _save(fig, path)
