@@ -1,8 +1,8 @@
 """Simulation speed: a 15-cycle simulation with a policy in the loop vs bare mj_step.
 
 Writes benchmarks/results/simulate.json. Run: .venv/bin/python benchmarks/simulate.py
-Figures are medians of repeated runs measured in one process (the machine is shared: compare the
-ratios, not the absolute times).
+Figures are medians of repeated runs measured in one process, simulation and bare replay
+interleaved (the machine is shared: compare the ratios, not the absolute times).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from gaitpredict.policy.mlp import NumpyPolicy
 from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parent / "results" / "simulate.json"
-REPEATS = 5
+REPEATS = 9
 
 
 def random_policy(seed: int = 0) -> NumpyPolicy:
@@ -90,9 +90,11 @@ def bare_stepping(seed: int) -> float:
 
 def main() -> None:
     one_simulation()  # warm caches (curve tables, model)
-    runs = [one_simulation(k) for k in range(REPEATS)]
+    runs, bare = [], []
+    for k in range(REPEATS):  # interleaved, so a drift of the shared machine's speed hits both alike
+        runs.append(one_simulation(k))
+        bare.append(bare_stepping(k))
     nstep = runs[0][1]
-    bare = [bare_stepping(k) for k in range(REPEATS)]
     wall = statistics.median(r[0] for r in runs)
     simulated = runs[0][2]
     with mp.get_context("spawn").Pool(2) as pool:
