@@ -49,3 +49,13 @@ def test_evaluate_policy_table(tmp_path, capsys):
     table = json.loads(capsys.readouterr().out)
     assert len(table["rows"]) == 11 and table["train_total"] == 8
     assert table["train_success"] == 0  # open loop walks no cycle (docs/simulator.md)
+
+
+def test_evaluate_policies_matrix(tmp_path, capsys):
+    a = write_zero_policy(tmp_path / "a.npz")
+    b = write_zero_policy(tmp_path / "b.npz")
+    assert main(["evaluate-policy", a, b, "--cycles", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:3] == ["policy", "samples", "C0-1"] and len(lines) == 3
+    assert "leg_collision" in lines[1] and lines[1].split()[-2:] == ["0/8", "0/3"]
+    assert main(["evaluate-policy", a, "--brace", "200"]) == 2

@@ -199,13 +199,26 @@ def cmd_evaluate_policy(args) -> int:
 
     if args.brace is not None and not 0.0 < args.brace < 120.0:
         raise GaitError(f"--brace {args.brace}: expected a knee flexion angle in (0, 120) deg")
-    table = evaluate_policy(_policy_arg(args.policy), cycles=args.cycles, knee_brace_deg=args.brace)
+    tables = {}
+    for spec in args.policy:
+        policy = _policy_arg(spec)
+        tables[spec] = evaluate_policy(policy, cycles=args.cycles, knee_brace_deg=args.brace)
+        tables[spec]["samples"] = policy.meta.get("samples") if policy is not None else 0
     if args.json:
-        print(json.dumps(table, indent=1))
-    else:
+        print(json.dumps(tables[args.policy[0]] if len(tables) == 1 else tables, indent=1))
+        return 0
+    if len(tables) == 1:
+        table = tables[args.policy[0]]
         _print_table([{k: v for k, v in row.items() if k != "failure_time_s"} for row in table["rows"]])
         print(f"training cycles walked {args.cycles} cycles: {table['train_success']}/{table['train_total']}; "
               f"held out: {table['heldout_success']}/{table['heldout_total']}")
+        return 0
+    # several policies: the success matrix (cycles walked per C0 cycle)
+    _print_table([{"policy": spec, "samples": t["samples"],
+                   **{r["cycle"]: f"{r['cycles_walked']}{'' if r['success'] else ' (' + r['failure'] + ')'}"
+                      for r in t["rows"]},
+                   "train": f"{t['train_success']}/{t['train_total']}",
+                   "held out": f"{t['heldout_success']}/{t['heldout_total']}"} for spec, t in tables.items()])
     return 0
 
 
@@ -349,8 +362,8 @@ def _add_stage_commands(sub) -> None:
     t.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="edit PPOConfig")
     t.set_defaults(func=cmd_train)
 
-    e = sub.add_parser("evaluate-policy", help="walk test of a policy on all 11 C0 cycles")
-    e.add_argument("policy", help="'shipped' or a policy .npz")
+    e = sub.add_parser("evaluate-policy", help="walk test of policies on all 11 C0 cycles")
+    e.add_argument("policy", nargs="+", help="'shipped' or a policy .npz; several: their success matrix")
     e.add_argument("--cycles", type=int, default=15)
     e.add_argument("--brace", type=float, default=None, metavar="DEG",
                    help="brace the right knee at DEG flexion and clip each reference's knee there")
