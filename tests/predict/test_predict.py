@@ -42,7 +42,16 @@ def test_knee_term_last_ten_cycles():
     assert O.knee_peak(r, target_deg=20.0, last=10) == pytest.approx(5.0, abs=0.01)
     assert O.knee_peak(_rollout(knee_deg=(18.0,) * 15), target_deg=20.0) == 0.0
     total, terms = O.score(r, O.ObjectiveConfig())
-    assert total == pytest.approx(1000 * terms["failure"] + terms["knee_peak"])
+    assert total == pytest.approx(1000 * terms["failure"] + terms["knee_peak"] + 0.5 * terms["heading"])
+
+
+def test_heading_term_penalises_turning_beyond_the_tolerance():
+    r = _rollout()
+    t = np.arange(r.steps) * r.dt_s
+    for rate, expected in ((3.0, 2.0), (0.5, 0.0), (-4.0, 3.0)):  # deg per cycle (1 s cycles)
+        yaw = np.radians(rate * t)
+        r.qpos[:, 3], r.qpos[:, 5] = np.cos(yaw / 2), np.sin(yaw / 2)  # rotation about the vertical (y)
+        assert O.heading(r, tolerance_deg_per_cycle=1.0) == pytest.approx(expected, abs=0.01)
 
 
 def test_unknown_term_is_a_config_error():

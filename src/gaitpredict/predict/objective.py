@@ -3,7 +3,8 @@
 The paper's objective is ``failure`` (a heavy penalty when the simulation falls or the legs
 collide before N gait cycles, graded by how early, so CMA-ES can climb out of failing regions)
 plus a pathology term, here ``knee_peak`` (right-knee peak flexion above the brace's limit,
-averaged over the last 10 cycles). New terms register in ``TERMS`` without touching the optimiser.
+averaged over the last 10 cycles). Beyond the paper, ``heading`` keeps the walk straight.
+New terms register in ``TERMS`` without touching the optimiser.
 """
 
 from __future__ import annotations
@@ -63,7 +64,24 @@ def speed(r: Rollout, *, target_m_s: float = 1.3) -> float:
     return float(abs(v - target_m_s))
 
 
-TERMS = {"failure": failure, "knee_peak": knee_peak, "joint_range": joint_range, "speed": speed}
+def heading_deg(qpos: np.ndarray) -> np.ndarray:
+    """Walking direction (deg, unwrapped) of the pelvis forward axis about the vertical, per row."""
+    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+    return np.degrees(np.unwrap(np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)))
+
+
+def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 10.0) -> float:
+    """Turning beyond a tolerance: mean change of walking direction per cycle (deg) over the last
+    ``last`` completed cycles, minus ``tolerance_deg_per_cycle``, at least 0. Keeps predictions
+    walking straight, as in the gait lab (a 15-cycle walk otherwise may curve away)."""
+    bounds = r.cycle_bounds()[-int(last):]
+    if not bounds:
+        return 0.0
+    yaw = heading_deg(r.qpos[[bounds[0][0]] + [b for _, b in bounds]])
+    return float(max(abs(yaw[-1] - yaw[0]) / len(bounds) - tolerance_deg_per_cycle, 0.0))
+
+
+TERMS = {"failure": failure, "knee_peak": knee_peak, "heading": heading, "joint_range": joint_range, "speed": speed}
 
 
 @dataclass(frozen=True)
@@ -73,6 +91,7 @@ class ObjectiveConfig:
     terms: tuple[Term, ...] = field(default_factory=lambda: (
         Term("failure", 1000.0, (("cycles", 15.0),)),
         Term("knee_peak", 1.0, (("target_deg", 20.0), ("last", 10.0))),
+        Term("heading", 0.5, (("tolerance_deg_per_cycle", 1.0), ("last", 10.0))),
     ))
     cycles: int = 15
 
