@@ -255,14 +255,13 @@ class Simulator:
     def exhausted(self) -> bool:
         return self.steps >= self.qpos_log.shape[0]
 
-    _TARGET_BLOCK = 512
-
     def _extend_targets(self, upto: int) -> None:
-        """Make targets[0:upto] available."""
+        """Make targets[0:upto] available, in blocks that double up to 1024 steps (a run that falls
+        early, or a short training episode, computes few)."""
         if upto <= self._targets_ready:
             return
         a = self._targets_ready
-        b = min(max(upto, a + self._TARGET_BLOCK), self.targets.shape[0])
+        b = min(max(upto, a + min(max(64, a), 1024)), self.targets.shape[0])
         q = self.curves.targets(self.phases[a:b])
         self.targets[a:b] = q[:, 6:]
         self.ref_pelvis[a:b, 0:3] = reference.pelvis_up_heading(q[:, 0:3])
