@@ -197,8 +197,6 @@ def cmd_train(args) -> int:
 def cmd_evaluate_policy(args) -> int:
     from gaitpredict.policy.evaluation import evaluate_policy
 
-    if args.brace is not None and not 0.0 < args.brace < 120.0:
-        raise GaitError(f"--brace {args.brace}: expected a knee flexion angle in (0, 120) deg")
     tables = {}
     for spec in args.policy:
         policy = _policy_arg(spec)

@@ -135,3 +135,10 @@ def test_knee_brace_stops_flexion_and_is_per_simulator(library):
     assert np.degrees(-r.qpos[:, j].min()) > 40.0  # the other simulator's model is not braced
     braced.set_knee_brace(None)
     np.testing.assert_array_equal(braced.model.jnt_range, free.model.jnt_range)
+
+
+def test_bad_brace_setting_is_a_config_error():
+    from gaitpredict.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="knee_brace_deg"):
+        SimConfig(knee_brace_deg=-3.0)

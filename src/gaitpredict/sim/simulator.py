@@ -25,6 +25,7 @@ from mujoco import rollout as mj_rollout
 
 from gaitpredict import coordinates as C
 from gaitpredict.curves.curveset import CurveSet
+from gaitpredict.errors import ConfigError
 from gaitpredict.model import skeleton
 from gaitpredict.sim import reference
 
@@ -62,6 +63,13 @@ class SimConfig:
     #: Control intervals per scan of the gait events in ``Simulator.run`` (speed only: the
     #: outcome is identical for any value).
     scan_intervals: int = 8
+
+    def __post_init__(self):
+        if self.knee_brace_deg is not None and not 0.0 < self.knee_brace_deg < 120.0:
+            raise ConfigError(f"knee_brace_deg: expected a knee flexion angle in (0, 120) deg or none, "
+                              f"found {self.knee_brace_deg}")
+        if self.scan_intervals < 1 or self.control_substeps < 1:
+            raise ConfigError("scan_intervals and control_substeps: expected at least 1")
 
 
 @dataclass
