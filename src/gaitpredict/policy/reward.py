@@ -12,6 +12,7 @@ import numpy as np
 
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.sim import reference
+from gaitpredict.sim.simulator import heading_yaw
 
 END_EFFECTORS = ("calcn_r", "calcn_l", "hand_r", "hand_l")
 #: Phase samples of the cached reference features table.
@@ -42,8 +43,6 @@ class Features:
     pelvis_up: np.ndarray  # (E x 3) pelvis y-axis, world
     end_effectors: np.ndarray  # (E x 4 x 3) m, relative to the pelvis, heading frame
     com: np.ndarray  # (E x 4) COM height (m) and COM velocity in the heading frame (m/s)
-
-    ROW = 23 + 23 + 3 + 12 + 4
 
     def rows(self) -> np.ndarray:
         """The features flattened, (E x ROW)."""
@@ -76,8 +75,7 @@ def features(datas: list[mujoco.MjData], ee_ids: np.ndarray) -> Features:
     xpos = np.stack([d.xpos for d in datas])
     up = np.stack([d.xmat[1] for d in datas])[:, 1::3]  # pelvis y-axis: column 1 of the row-major matrix
     com = np.stack([d.subtree_com[1] for d in datas])
-    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-    yaw = np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)  # of the pelvis forward axis
+    yaw = heading_yaw(qpos)
     c, s = np.cos(yaw), np.sin(yaw)
     ee = _to_heading(c, s, xpos[:, ee_ids] - xpos[:, 1:2])
     com_v = _to_heading(c, s, qvel[:, 0:3])
@@ -122,7 +120,7 @@ class ReferenceFeatures:
         self.table = np.array(rows)
 
     def row(self, phase: float) -> np.ndarray:
-        """Interpolated feature row (Features.ROW,) at ``phase``."""
+        """Interpolated feature row (65,) at ``phase``, as ``Features.rows``."""
         s = (phase % 1.0) * FEATURE_SAMPLES
         i = min(int(s), FEATURE_SAMPLES - 1)
         t = s - i

@@ -15,7 +15,7 @@ import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.errors import ConfigError
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.simulator import Rollout, heading_yaw
 
 
 @dataclass(frozen=True)
@@ -64,12 +64,6 @@ def speed(r: Rollout, *, target_m_s: float = 1.3) -> float:
     return float(abs(v - target_m_s))
 
 
-def heading_deg(qpos: np.ndarray) -> np.ndarray:
-    """Walking direction (deg, unwrapped) of the pelvis forward axis about the vertical, per row."""
-    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-    return np.degrees(np.unwrap(np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)))
-
-
 def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 10.0) -> float:
     """Turning beyond a tolerance: mean change of walking direction per cycle (deg) over the last
     ``last`` completed cycles, minus ``tolerance_deg_per_cycle``, at least 0. Keeps predictions
@@ -77,7 +71,7 @@ def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 1
     bounds = r.cycle_bounds()[-int(last):]
     if not bounds:
         return 0.0
-    yaw = heading_deg(r.qpos[[bounds[0][0]] + [b for _, b in bounds]])
+    yaw = np.degrees(np.unwrap(heading_yaw(r.qpos[[bounds[0][0]] + [b for _, b in bounds]])))
     return float(max(abs(yaw[-1] - yaw[0]) / len(bounds) - tolerance_deg_per_cycle, 0.0))
 
 

@@ -149,6 +149,12 @@ class Rollout:
         }
 
 
+def heading_yaw(qpos: np.ndarray) -> np.ndarray:
+    """Walking direction (rad) of the pelvis forward axis about the vertical, for qpos rows (n x nq)."""
+    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+    return np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
+
+
 def heading_matrix(qpos_quat: np.ndarray) -> np.ndarray:
     """Rotation (3x3) from world to the pelvis heading frame (yaw about +y only)."""
     R = np.empty(9)
