@@ -97,7 +97,7 @@ def plot_figure1(reference: np.ndarray, predictions: np.ndarray, names: list[str
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
-    fig.legend(handles, labels, loc="upper right", fontsize=9)
+    fig.legend(handles, labels, loc="upper left", ncol=len(labels), fontsize=9, frameon=False)
     fig.suptitle(f"Joint kinematics during the {cycle_label} gait cycle (gait2392 signs: knee flexion negative)")
     return _save(fig, path)
 
