@@ -15,6 +15,7 @@ an exception.
 
 from __future__ import annotations
 
+import bisect
 import copy
 import math
 from dataclasses import dataclass, field
@@ -150,7 +151,9 @@ class Rollout:
 
 
 def heading_yaw(qpos: np.ndarray) -> np.ndarray:
-    """Walking direction (rad) of the pelvis forward axis about the vertical, for qpos rows (n x nq)."""
+    """Walking direction (rad) of the pelvis forward axis about the vertical, for qpos rows (n x nq).
+    (The observation keeps ``heading_matrix``, MuJoCo's own arithmetic, which the policy was trained
+    with; the two agree to rounding.)"""
     w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
     return np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
 
@@ -328,14 +331,12 @@ class Simulator:
         done_at = None  # last step (exclusive) of the run when it ends in this block
         if cycles is not None and tr.cycles_completed >= cycles:
             done_at = a + ((tr.cycle_end_step(cycles) - a) // sub + 1) * sub
-        if failure and not self.failure:
-            fail_end = a + (interval + 1) * sub
-            if stop_on_failure and (done_at is None or fail_end <= done_at):
-                self.failure, self.failure_time = failure, t
+        fail_end = a + (interval + 1) * sub
+        if failure and not self.failure and (done_at is None or fail_end <= done_at):  # before the last cycle
+            self.failure, self.failure_time = failure, t
+            if stop_on_failure:
                 self._cut(fail_end, strikes_until=fail_end - sub if failure == "diverged" else fail_end)
                 return True
-            if done_at is None or fail_end <= done_at:
-                self.failure, self.failure_time = failure, t
         if done_at is not None:
             self._cut(done_at, strikes_until=done_at)
             return True
@@ -396,7 +397,8 @@ class GaitEvents:
         self.last_off_s = {"r": -1.0, "l": -1.0}
         # A run starting at phase 0 begins at a right heel strike: that is cycle 1's start.
         self.started = start_phase % 1.0 < 1e-9
-        self._q = slice(1, 1 + nq)  # state row layout: time, qpos, qvel, ...
+        # full physics state rows: time, qpos (nq), qvel (nv), ...
+        self._height = 1 + 1  # qpos[1]: pelvis height
         self._qv = slice(1, 1 + nq + nv)
         self._v = slice(1 + nq, 1 + nq + nv)
 
@@ -460,7 +462,7 @@ class GaitEvents:
             kl = int(legs[0]) if legs.size else n
             k, what = (kb, "fall") if kb <= kl else (kl, "leg_collision")
             candidates.append((k // sub, 1, what, (first_step + 1 + k) * dt))
-        low = ends[:, 2] < cfg.min_pelvis_height_m  # qpos[1]: pelvis height
+        low = ends[:, self._height] < cfg.min_pelvis_height_m
         if low.any():
             i = int(np.flatnonzero(low)[0])
             candidates.append((i, 2, "fall", (first_step + (i + 1) * sub) * dt))
@@ -468,8 +470,8 @@ class GaitEvents:
         strikes = self.heel_strikes_s["r"]
         for i in range(m if (first_step + n) * dt - last_before > limit else 0):
             now = (first_step + (i + 1) * sub) * dt
-            last = max([0.0] + [t for t in strikes[-8:] if t <= now + 0.5 * dt])
-            if now - last > limit:
+            k = bisect.bisect_right(strikes, now + 0.5 * dt)  # strikes up to this interval's end
+            if now - (strikes[k - 1] if k else 0.0) > limit:
                 candidates.append((i, 3, "stalled", now))
                 break
         if not candidates:
