@@ -233,6 +233,10 @@ def cmd_predict(args) -> int:
     if args.resume:
         run_dir = Path(args.resume)
         # --set on resume extends the stopping rules (e.g. --set max_minutes=30), recorded in config.json
+        for item in args.set:
+            if item.split("=", 1)[0].strip() not in R.RESUMABLE:
+                raise GaitError(f"--resume with --set {item}: only {', '.join(R.RESUMABLE)} can change "
+                                "in a running search; start a new run for anything else")
         cfg = config_util.override(R.load_config(run_dir), args.set)
         if args.set:
             from gaitpredict.predict.evaluate import save_json

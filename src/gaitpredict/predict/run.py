@@ -55,6 +55,9 @@ class PredictConfig:
 
 
 FULL = dict(max_minutes=90.0, restarts="ipop", max_restarts=6)
+#: What ``--resume RUN --set`` may change: when to stop and where to evaluate, never the problem.
+RESUMABLE = ("max_generations", "max_minutes", "target_objective", "max_restarts", "executor", "workers",
+             "ray_address")
 
 
 def phase_offsets(cfg: PredictConfig) -> np.ndarray:
