@@ -49,10 +49,11 @@ except Exception:
 _SPACE = stiff_knee()
 
 
-def one_simulation(seed: int = 0, record: list | None = None) -> tuple[float, int, float]:
+def one_simulation(seed: int = 0, record: list | None = None, replay: list | None = None) -> tuple[float, int, float]:
     """Wall time, physics steps and simulated seconds of one 15-cycle run of a stiff-knee candidate
     (modified curves, as in prediction; kept going after falls so every run covers 15 cycles).
-    ``record`` collects the run's controls, for the bare replay."""
+    ``record`` collects the run's actions (for the bare replay); ``replay`` plays recorded actions
+    back instead of calling the MLP (same run, observation still computed: the MLP's share)."""
     lo, hi = _SPACE.bounds()
     vec = np.random.default_rng(seed).uniform(-1, 1, lo.shape) * 0.5  # near-C0 candidate (deg / cm scale)
     policy = _POLICY
@@ -61,6 +62,9 @@ def one_simulation(seed: int = 0, record: list | None = None) -> tuple[float, in
             a = _POLICY(obs)
             record.append(a.copy())
             return a
+    elif replay is not None:
+        played = iter(replay)
+        policy = lambda obs: next(played)  # noqa: E731
     t0 = time.perf_counter()
     horizon = 15 * _BASE.stride_time_s
     r = _SIM.run(_SPACE.apply(_BASE, vec), cycles=10**6, max_seconds=horizon, policy=policy, stop_on_failure=False)
@@ -90,10 +94,19 @@ def bare_stepping(seed: int) -> float:
 
 def main() -> None:
     one_simulation()  # warm caches (curve tables, model)
-    runs, bare = [], []
-    for k in range(REPEATS):  # interleaved, so a drift of the shared machine's speed hits both alike
+    runs, bare, replayed = [], [], []
+    for k in range(REPEATS):  # interleaved, so a drift of the shared machine's speed hits all alike
+        actions: list = []
+        one_simulation(k, record=actions)
         runs.append(one_simulation(k))
+        replayed.append(one_simulation(k, replay=actions)[0])
         bare.append(bare_stepping(k))
+    obs = _SIM.observe()
+    n_alone = 2000
+    t0 = time.perf_counter()
+    for _ in range(n_alone):
+        _POLICY(obs)
+    mlp_alone_us = (time.perf_counter() - t0) / n_alone * 1e6
     nstep = runs[0][1]
     wall = statistics.median(r[0] for r in runs)
     simulated = runs[0][2]
@@ -114,6 +127,9 @@ def main() -> None:
         "real_time_factor": round(simulated / wall, 1),
         "bare_mj_step_s_median": round(statistics.median(bare), 4),
         "ratio_to_bare": round(wall / statistics.median(bare), 3),
+        "policy_mlp_us_per_control_step": {
+            "inside_the_loop": round((wall - statistics.median(replayed)) / (nstep // _SIM.cfg.control_substeps) * 1e6, 1),
+            "alone": round(mlp_alone_us, 1)},
         "batched_2_cores": {"simulations": 8, "wall_s": round(batch_wall, 3),
                             "simulations_per_s": round(8 / batch_wall, 2),
                             "real_time_factor_total": round(8 * simulated / batch_wall, 1)},
