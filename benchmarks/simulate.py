@@ -2,7 +2,8 @@
 
 Writes benchmarks/results/simulate.json. Run: .venv/bin/python benchmarks/simulate.py
 Figures are medians of repeated runs measured in one process, simulation and bare replay
-interleaved (the machine is shared: compare the ratios, not the absolute times).
+interleaved; the ratio to bare is the median of the ratios of each simulation to its own replay
+(the machine is shared: compare the ratios, not the absolute times).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from gaitpredict.policy.mlp import NumpyPolicy
 from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parent / "results" / "simulate.json"
-REPEATS = 9
+REPEATS = 15
 
 
 def random_policy(seed: int = 0) -> NumpyPolicy:
@@ -126,7 +127,7 @@ def main() -> None:
         "wall_s_median": round(wall, 4),
         "real_time_factor": round(simulated / wall, 1),
         "bare_mj_step_s_median": round(statistics.median(bare), 4),
-        "ratio_to_bare": round(wall / statistics.median(bare), 3),
+        "ratio_to_bare": round(statistics.median(r[0] / b for r, b in zip(runs, bare)), 3),
         "policy_mlp_us_per_control_step": {
             "inside_the_loop": round((wall - statistics.median(replayed)) / (nstep // _SIM.cfg.control_substeps) * 1e6, 1),
             "alone": round(mlp_alone_us, 1)},

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gaitpredict import _native
 from gaitpredict.errors import GaitError
 
 
@@ -24,8 +25,24 @@ class NumpyPolicy:
     biases: tuple[np.ndarray, ...]
     meta: dict
 
+    def __post_init__(self):
+        # The single-observation path (the simulator's, every control interval) runs compiled, on
+        # the layers packed as W0 (row-major), b0, W1, b1, ... in float32.
+        packed = [a for w, b in zip(self.weights, self.biases) for a in (np.ravel(w, order="C"), np.ravel(b))]
+        object.__setattr__(self, "_packed", np.concatenate(packed).astype(np.float32))
+        sizes = (self.obs_mean.shape[0], *(b.shape[0] for b in self.biases))
+        object.__setattr__(self, "_sizes", tuple(int(n) for n in sizes))
+        object.__setattr__(self, "_mean", np.ascontiguousarray(self.obs_mean, dtype=np.float64))
+        object.__setattr__(self, "_std", np.ascontiguousarray(self.obs_std, dtype=np.float64))
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Action(s) for obs (obs_size,) or (n x obs_size); unclipped. Float32 layers (as trained)."""
+        """Action(s) for obs (obs_size,) or (n x obs_size); unclipped. Float32 layers (as trained).
+        One observation goes through the compiled kernel (the same arithmetic up to the order of
+        float32 sums), a batch through numpy."""
+        if obs.ndim == 1:
+            out = np.empty(self._sizes[-1])
+            _native.mlp(obs, self._mean, self._std, self._packed, self._sizes, out)
+            return out
         x = np.clip((obs - self.obs_mean) / self.obs_std, -10.0, 10.0).astype(np.float32)
         n = len(self.weights)
         for i in range(n):

@@ -29,7 +29,7 @@ def pelvis_up_heading(euler_zxy: np.ndarray) -> np.ndarray:
     """Pelvis up-axis (n x 3) in the pelvis heading frame, from (tilt, list, rotation) (n x 3), rad.
 
     Closed form of R = Rz(tilt) Rx(list) Ry(rotation) (intrinsic ZXY, as the pelvis quaternion):
-    up = R e_y, heading yaw from the forward axis R e_x (as ``simulator.heading_matrix``)."""
+    up = R e_y, heading yaw from the forward axis R e_x (as ``simulator.heading_yaw``)."""
     e = np.atleast_2d(euler_zxy)
     ct, st = np.cos(e[:, 0]), np.sin(e[:, 0])
     cl, sl = np.cos(e[:, 1]), np.sin(e[:, 1])

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from gaitpredict import _native
 from gaitpredict import coordinates as C
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.errors import ConfigError
@@ -151,22 +152,10 @@ class Rollout:
 
 
 def heading_yaw(qpos: np.ndarray) -> np.ndarray:
-    """Walking direction (rad) of the pelvis forward axis about the vertical, for qpos rows (n x nq).
-    (The observation keeps ``heading_matrix``, MuJoCo's own arithmetic, which the policy was trained
-    with; the two agree to rounding.)"""
+    """Walking direction (rad) of the pelvis forward axis about the vertical, for qpos rows (n x nq);
+    the observation's heading frame turns by it (``_native.observation``)."""
     w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
     return np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
-
-
-def heading_matrix(qpos_quat: np.ndarray) -> np.ndarray:
-    """Rotation (3x3) from world to the pelvis heading frame (yaw about +y only)."""
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, qpos_quat)
-    fwd = R.reshape(3, 3)[:, 0]
-    yaw = math.atan2(-fwd[2], fwd[0])
-    c, s = math.cos(yaw), math.sin(yaw)
-    # world -> heading: rotate by -yaw about y
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
 
 
 class Simulator:
@@ -187,8 +176,15 @@ class Simulator:
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.model, self._spec)
         self._roller = mj_rollout.Rollout(nthread=0)
-        self._state0 = np.empty((1, self.nstate))
+        self._state0 = np.empty((1, self.nstate))  # the state a run starts from
         self._warm0 = np.empty((1, self.model.nv))
+        self._block = np.empty((1, cfg.control_substeps, self.model.nu))  # one interval's controls
+        self._models, self._datas = [self.model], [self.data]
+        # Views of the MjData arrays read every control interval (a property access costs more
+        # than the arithmetic): pose, velocities, pelvis orientation, servo torques, warm start.
+        d = self.data
+        self._qpos, self._qvel, self._pelvis_xmat = d.qpos, d.qvel, d.xmat[1]
+        self._servo_torque, self._warmstart = d.actuator_force, d.qacc_warmstart
         self._knee = self.model.joint("knee_angle_r").id
         self._knee_range = self.model.jnt_range[self._knee].copy()
         self._knee_solref = self.model.jnt_solref[self._knee].copy()
@@ -218,25 +214,8 @@ class Simulator:
         pelvis up-axis / linear / angular velocity in the heading frame, phase (sin, cos), and the
         error to the reference pelvis (up-axis in its heading frame, height): the pelvis is not
         actuated, so this is how modified pelvis curves reach the controller."""
-        d = self.data
         o = np.empty(self.obs_size) if out is None else out
-        q = d.qpos[7:]
-        o[0:23] = q
-        o[23:46] = d.qvel[6:] * 0.1
-        o[46:69] = ref_q - q
-        o[69] = d.qpos[1]
-        H = heading_matrix(d.qpos[3:7])
-        R = d.xmat[1].reshape(3, 3)
-        o[70:73] = H @ R[:, 1]  # pelvis up-axis in the heading frame (tilt and list)
-        o[73:76] = H @ d.qvel[0:3]
-        o[76:79] = 0.2 * (R @ d.qvel[3:6])  # angular velocity, world frame (free joint qvel is local)
-        o[79] = math.sin(2 * math.pi * phase)
-        o[80] = math.cos(2 * math.pi * phase)
-        if ref_pelvis is None:
-            o[81:85] = 0.0
-        else:
-            o[81:84] = ref_pelvis[0:3] - o[70:73]
-            o[84] = ref_pelvis[3] - o[69]
+        _native.observation(self._qpos, self._qvel, self._pelvis_xmat, ref_q, phase, ref_pelvis, o)
         return o
 
     # -- the run ------------------------------------------------------------------------------
@@ -255,10 +234,15 @@ class Simulator:
         self._targets_ready = 0
         self._extend_targets(1)
         self.reset(curves, start_phase)
+        mujoco.mj_getState(self.model, self.data, self._state0[0], self._spec)
         self.state_log = np.empty((nstep, self.nstate))  # full physics state after every step
         self.qpos_log = self.state_log[:, 1:1 + self.model.nq]  # (time, qpos, qvel, ...)
         self.sens_log = np.empty((nstep, self.model.nsensordata))
-        self.torque_log = np.zeros(nstep // sub)  # summed |torque| at the end of each interval
+        self.torque_log = np.zeros((nstep // sub, self.model.nu))  # servo torques at the end of each interval
+        # the same arrays by control interval, (interval, 1, step, column): the rollout's arguments
+        self._state_blocks = self.state_log.reshape(-1, 1, sub, self.nstate)
+        self._sens_blocks = self.sens_log.reshape(-1, 1, sub, self.model.nsensordata)
+        self._nstep = nstep
         self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
         self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
@@ -270,7 +254,12 @@ class Simulator:
 
     @property
     def exhausted(self) -> bool:
-        return self.steps >= self.qpos_log.shape[0]
+        return self.steps >= self._nstep
+
+    @property
+    def last_torque_sum(self) -> float:
+        """Summed absolute servo torque (N m) at the end of the last control interval."""
+        return float(np.abs(self.torque_log[self.steps // self.cfg.control_substeps - 1]).sum())
 
     def _extend_targets(self, upto: int) -> None:
         """Make targets[0:upto] available, in blocks that double up to 1024 steps (a run that falls
@@ -286,8 +275,11 @@ class Simulator:
         self._targets_ready = b
 
     def observe(self, out: np.ndarray | None = None) -> np.ndarray:
-        self._extend_targets(self.steps + 1)
-        return self.observation(self.targets[self.steps], self.phase % 1.0, out, self.ref_pelvis[self.steps])
+        """The observation now (``observation`` with this run's targets and phase)."""
+        i = self.steps
+        if i >= self._targets_ready:
+            self._extend_targets(i + 1)
+        return self.observation(self.targets[i], float(self.phases[i]) % 1.0, out, self.ref_pelvis[i])
 
     def advance(self, correction: np.ndarray) -> str:
         """Run one control interval with a joint-target ``correction`` (23,) in rad and its gait
@@ -301,20 +293,22 @@ class Simulator:
     def _step(self, correction: np.ndarray) -> bool:
         """Physics of one control interval (no events); False (nothing stepped) when the correction
         is not finite."""
-        m, d = self.model, self.data
         i0, sub = self.steps, self.cfg.control_substeps
-        if not math.isfinite(float(correction.sum())):
+        if not math.isfinite(correction.sum()):
             return False
-        self._extend_targets(i0 + sub)
-        block = self.targets[i0:i0 + sub] + correction
-        mujoco.mj_getState(m, d, self._state0[0], self._spec)
-        self._warm0[0] = d.qacc_warmstart
-        self._roller.rollout([m], [d], self._state0, block[None], nstep=sub, skip_checks=True,
-                             initial_warmstart=self._warm0, state=self.state_log[None, i0:i0 + sub],
-                             sensordata=self.sens_log[None, i0:i0 + sub])
+        if i0 + sub > self._targets_ready:
+            self._extend_targets(i0 + sub)
+        np.add(self.targets[i0:i0 + sub], correction, out=self._block[0])
+        k = i0 // sub
+        # The interval starts from the state logged after the previous one (the run's start state
+        # for the first): exactly what mj_getState would return, as the rollout logs with it.
+        start = self._state_blocks[k - 1, :, -1] if k else self._state0
+        self._warm0[0] = self._warmstart
+        self._roller.rollout(self._models, self._datas, start, self._block, nstep=sub, skip_checks=True,
+                             initial_warmstart=self._warm0, state=self._state_blocks[k],
+                             sensordata=self._sens_blocks[k])
         self.steps = i0 + sub
-        self.last_torque_sum = float(np.abs(d.actuator_force).sum())
-        self.torque_log[i0 // sub] = self.last_torque_sum
+        self.torque_log[k] = self._servo_torque
         return True
 
     def _scan(self, *, cycles: int | None, stop_on_failure: bool) -> bool:
@@ -354,7 +348,8 @@ class Simulator:
                        failure_time_s=self.failure_time, heel_strikes_s=self.tracker.heel_strikes_s,
                        qpos=self.qpos_log[:n].copy(),
                        grf_vertical_n=-self.sens_log[:n, _SENS_VERTICAL],
-                       torque_abs_sum_nm_s=float(self.torque_log[:n // sub].sum() * sub * self.dt), steps=n)
+                       torque_abs_sum_nm_s=float(np.abs(self.torque_log[:n // sub]).sum() * sub * self.dt),
+                       steps=n)
 
     def run(self, curves: CurveSet, *, start_phase: float = 0.0, cycles: int = 15, policy=None,
             max_seconds: float | None = None, stop_on_failure: bool = True) -> Rollout:
@@ -374,8 +369,9 @@ class Simulator:
         scale = self.cfg.max_correction_rad
         every = self.cfg.scan_intervals * self.cfg.control_substeps
         while not self.exhausted:
-            if policy is not None:
-                correction = scale * np.clip(policy(self.observe(obs)), -1.0, 1.0)
+            if policy is not None:  # scale * clip(action, -1, 1), in place
+                np.minimum(np.maximum(policy(self.observe(obs)), -1.0, out=correction), 1.0, out=correction)
+                correction *= scale
             if not self._step(correction):  # a non-finite correction: diverged, unless it ended before
                 if not self._scan(cycles=cycles, stop_on_failure=stop_on_failure) and not self.failure:
                     self.failure, self.failure_time = "diverged", self.steps * self.dt

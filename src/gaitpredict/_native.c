@@ -1,0 +1,215 @@
+/* Compiled inner loop of a simulation's control interval: the policy's observation and its MLP.
+ *
+ * Both run once every control interval, between two rollouts of physics steps; in Python their
+ * many small numpy calls cost more than the arithmetic (see benchmarks/simulate.py). Tests check
+ * both against numpy formulations (tests/sim/test_observation.py, tests/policy/test_mlp.py).
+ *
+ * Arrays arrive through the buffer protocol (no numpy headers needed to build). Floating point is
+ * compiled without contraction (-ffp-contract=off), so the vector (AVX2) and plain builds of the
+ * layer loop give the same bits.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+#define NJ 23 /* actuated joints */
+#define OBS 85 /* observation size */
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} buf_t;
+
+/* Borrow a C-contiguous buffer of n items of the struct format fmt ("d" or "f"); on error set a
+ * Python exception naming the argument. */
+static int borrow(PyObject *obj, buf_t *b, const char *fmt, Py_ssize_t n, int writable, const char *name) {
+    b->held = 0;
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous %sarray", name, writable ? "writable " : "");
+        return -1;
+    }
+    b->held = 1;
+    const char *f = b->view.format ? b->view.format : "B";
+    if (f[0] == '=' || f[0] == '<' || f[0] == '@') f++;
+    Py_ssize_t size = b->view.itemsize ? b->view.len / b->view.itemsize : 0;
+    if (f[0] != fmt[0] || f[1] != 0 || (n >= 0 && size != n)) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd values of type '%s', found %zd of type '%s'", name, n, fmt,
+                     size, f);
+        return -1;
+    }
+    return 0;
+}
+
+static void release(buf_t *bufs, int n) {
+    for (int i = 0; i < n; i++)
+        if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
+}
+
+/* observation(qpos, qvel, pelvis_xmat, ref_q, phase, ref_pelvis | None, out): see
+ * Simulator.observation for the layout. */
+static PyObject *observation(PyObject *self, PyObject *args) {
+    PyObject *o_qpos, *o_qvel, *o_xmat, *o_ref, *o_refp, *o_out;
+    double phase;
+    if (!PyArg_ParseTuple(args, "OOOOdOO", &o_qpos, &o_qvel, &o_xmat, &o_ref, &phase, &o_refp, &o_out)) return NULL;
+    buf_t b[6] = {{0}};
+    int has_refp = o_refp != Py_None;
+    if (borrow(o_qpos, &b[0], "d", 7 + NJ, 0, "qpos") || borrow(o_qvel, &b[1], "d", 6 + NJ, 0, "qvel") ||
+        borrow(o_xmat, &b[2], "d", 9, 0, "pelvis_xmat") || borrow(o_ref, &b[3], "d", NJ, 0, "ref_q") ||
+        (has_refp && borrow(o_refp, &b[4], "d", 4, 0, "ref_pelvis")) || borrow(o_out, &b[5], "d", OBS, 1, "out")) {
+        release(b, 6);
+        return NULL;
+    }
+    const double *qpos = b[0].view.buf, *qvel = b[1].view.buf, *R = b[2].view.buf, *ref = b[3].view.buf;
+    double *o = b[5].view.buf;
+    for (int j = 0; j < NJ; j++) {
+        o[j] = qpos[7 + j];
+        o[NJ + j] = qvel[6 + j] * 0.1;
+        o[2 * NJ + j] = ref[j] - qpos[7 + j];
+    }
+    o[69] = qpos[1];
+    /* heading yaw from the pelvis forward axis (first column of the quaternion's rotation) */
+    const double *q = qpos + 3;
+    double fwd_x = q[0] * q[0] + q[1] * q[1] - q[2] * q[2] - q[3] * q[3];
+    double fwd_z = 2.0 * (q[1] * q[3] - q[0] * q[2]);
+    double yaw = atan2(-fwd_z, fwd_x), c = cos(yaw), s = sin(yaw);
+    /* world -> heading frame: rotation by -yaw about y */
+    double up[3] = {R[1], R[4], R[7]};
+    o[70] = c * up[0] - s * up[2];
+    o[71] = up[1];
+    o[72] = s * up[0] + c * up[2];
+    o[73] = c * qvel[0] - s * qvel[2];
+    o[74] = qvel[1];
+    o[75] = s * qvel[0] + c * qvel[2];
+    for (int i = 0; i < 3; i++) /* angular velocity in the world frame (free joint qvel is local) */
+        o[76 + i] = 0.2 * (R[3 * i] * qvel[3] + R[3 * i + 1] * qvel[4] + R[3 * i + 2] * qvel[5]);
+    o[79] = sin(2.0 * M_PI * phase);
+    o[80] = cos(2.0 * M_PI * phase);
+    if (has_refp) {
+        const double *rp = b[4].view.buf;
+        for (int i = 0; i < 3; i++) o[81 + i] = rp[i] - o[70 + i];
+        o[84] = rp[3] - o[69];
+    } else {
+        for (int i = 81; i < OBS; i++) o[i] = 0.0;
+    }
+    release(b, 6);
+    Py_RETURN_NONE;
+}
+
+/* y = x W + b for W (n_in x n_out, row-major), BLOCK outputs at a time held in registers: every
+ * y[j] is summed over the inputs in order, which vectorises without reordering any sum. */
+#define BLOCK 32
+__attribute__((target_clones("avx2", "default"))) static void layer(const float *x, const float *W, const float *bias,
+                                                                     float *y, int n_in, int n_out) {
+    for (int j0 = 0; j0 < n_out; j0 += BLOCK) {
+        float acc[BLOCK] = {0};
+        const int nb = n_out - j0 < BLOCK ? n_out - j0 : BLOCK;
+        if (nb == BLOCK) {
+            for (int i = 0; i < n_in; i++) {
+                const float xi = x[i], *w = W + (Py_ssize_t)i * n_out + j0;
+                for (int j = 0; j < BLOCK; j++) acc[j] += xi * w[j];
+            }
+        } else { /* the last, partial block */
+            for (int i = 0; i < n_in; i++) {
+                const float xi = x[i], *w = W + (Py_ssize_t)i * n_out + j0;
+                for (int j = 0; j < nb; j++) acc[j] += xi * w[j];
+            }
+        }
+        for (int j = 0; j < nb; j++) y[j0 + j] = acc[j] + bias[j0 + j];
+    }
+}
+
+/* tanh in float32 as a rational function (odd degree 13 over even degree 6, on |x| <= 7.9053;
+ * the coefficients of Eigen's fast float tanh): within 4e-7 of the exact value, and unlike the
+ * library call it vectorises. */
+static inline float tanh_f32(float x) {
+    const float lim = 7.90531110763549805f;
+    x = x < -lim ? -lim : (x > lim ? lim : x);
+    const float x2 = x * x;
+    float p = -2.76076847742355e-16f;
+    p = p * x2 + 2.00018790482477e-13f;
+    p = p * x2 + -8.60467152213735e-11f;
+    p = p * x2 + 5.12229709037114e-08f;
+    p = p * x2 + 1.48572235717979e-05f;
+    p = p * x2 + 6.37261928875436e-04f;
+    p = p * x2 + 4.89352455891786e-03f;
+    float q = 1.19825839466702e-06f;
+    q = q * x2 + 1.18534705686654e-04f;
+    q = q * x2 + 2.26843463243900e-03f;
+    q = q * x2 + 4.89352518554385e-03f;
+    return x * p / q;
+}
+
+__attribute__((target_clones("avx2", "default"))) static void tanh_all(float *y, int n) {
+    for (int j = 0; j < n; j++) y[j] = tanh_f32(y[j]);
+}
+
+#define MAX_WIDTH 4096
+
+/* mlp(obs, mean, std, params, sizes, out): action = linear head of a tanh MLP on the observation
+ * normalised and clipped to +-10, in float32. params: every layer's W (n_in x n_out, row-major)
+ * then b, concatenated; sizes: (n_obs, hidden..., n_act). */
+static PyObject *mlp(PyObject *self, PyObject *args) {
+    PyObject *o_obs, *o_mean, *o_std, *o_params, *sizes, *o_out;
+    if (!PyArg_ParseTuple(args, "OOOOO!O", &o_obs, &o_mean, &o_std, &o_params, &PyTuple_Type, &sizes, &o_out))
+        return NULL;
+    Py_ssize_t nl = PyTuple_GET_SIZE(sizes) - 1;
+    if (nl < 1) {
+        PyErr_SetString(PyExc_ValueError, "sizes: expected at least (n_obs, n_act)");
+        return NULL;
+    }
+    long dims[16];
+    if (nl >= 16) {
+        PyErr_SetString(PyExc_ValueError, "sizes: at most 15 layers");
+        return NULL;
+    }
+    Py_ssize_t nparam = 0;
+    for (Py_ssize_t i = 0; i <= nl; i++) {
+        dims[i] = PyLong_AsLong(PyTuple_GET_ITEM(sizes, i));
+        if (dims[i] < 1 || dims[i] > MAX_WIDTH) {
+            if (!PyErr_Occurred()) PyErr_Format(PyExc_ValueError, "sizes: expected widths in 1..%d", MAX_WIDTH);
+            return NULL;
+        }
+        if (i) nparam += (dims[i - 1] + 1) * dims[i];
+    }
+    buf_t b[5] = {{0}};
+    if (borrow(o_obs, &b[0], "d", dims[0], 0, "obs") || borrow(o_mean, &b[1], "d", dims[0], 0, "mean") ||
+        borrow(o_std, &b[2], "d", dims[0], 0, "std") || borrow(o_params, &b[3], "f", nparam, 0, "params") ||
+        borrow(o_out, &b[4], "d", dims[nl], 1, "out")) {
+        release(b, 5);
+        return NULL;
+    }
+    const double *obs = b[0].view.buf, *mean = b[1].view.buf, *std = b[2].view.buf;
+    const float *p = b[3].view.buf;
+    float work[2][MAX_WIDTH];
+    float *x = work[0], *y = work[1];
+    for (long i = 0; i < dims[0]; i++) {
+        double z = (obs[i] - mean[i]) / std[i];
+        x[i] = (float)(z < -10.0 ? -10.0 : (z > 10.0 ? 10.0 : z));
+    }
+    for (Py_ssize_t l = 0; l < nl; l++) {
+        long n_in = dims[l], n_out = dims[l + 1];
+        layer(x, p, p + n_in * n_out, y, (int)n_in, (int)n_out);
+        p += (n_in + 1) * n_out;
+        if (l < nl - 1)
+            tanh_all(y, (int)n_out);
+        float *t = x;
+        x = y;
+        y = t;
+    }
+    double *out = b[4].view.buf;
+    for (long j = 0; j < dims[nl]; j++) out[j] = (double)x[j];
+    release(b, 5);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"observation", observation, METH_VARARGS, "Policy observation of the current state into out (85,)."},
+    {"mlp", mlp, METH_VARARGS, "Deterministic MLP policy action of one observation into out."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_native", "Compiled control-interval kernels.", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit__native(void) { return PyModule_Create(&module); }

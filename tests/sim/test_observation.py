@@ -1,0 +1,49 @@
+"""The compiled observation against its numpy formulation, on states of a real run."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from gaitpredict.policy.mlp import shipped_policy
+from gaitpredict.sim.simulator import Simulator
+
+
+def observation_numpy(d: mujoco.MjData, ref_q, phase, ref_pelvis):
+    R9 = np.empty(9)
+    mujoco.mju_quat2Mat(R9, d.qpos[3:7])
+    yaw = math.atan2(-R9[6], R9[0])  # forward axis: first column
+    c, s = math.cos(yaw), math.sin(yaw)
+    H = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])  # world -> heading frame
+    R = d.xmat[1].reshape(3, 3)
+    q = d.qpos[7:]
+    up = H @ R[:, 1]
+    o = np.concatenate([q, 0.1 * d.qvel[6:], ref_q - q, [d.qpos[1]], up, H @ d.qvel[0:3], 0.2 * (R @ d.qvel[3:6]),
+                        [math.sin(2 * math.pi * phase), math.cos(2 * math.pi * phase)]])
+    tail = np.zeros(4) if ref_pelvis is None else np.concatenate([ref_pelvis[0:3] - up, [ref_pelvis[3] - d.qpos[1]]])
+    return np.concatenate([o, tail])
+
+
+@pytest.mark.parametrize("start_phase", [0.0, 0.6])
+def test_observation_matches_numpy(library, start_phase):
+    sim, policy = Simulator(), shipped_policy()
+    sim.start(library[2], start_phase=start_phase, max_seconds=5.0)
+    checked = 0
+    while not sim.exhausted and checked < 150:
+        i = sim.steps
+        o = sim.observe()
+        expected = observation_numpy(sim.data, sim.targets[i], float(sim.phases[i]) % 1.0, sim.ref_pelvis[i])
+        np.testing.assert_allclose(o, expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(sim.observation(sim.targets[i], 0.25)[81:], 0.0)  # no reference pelvis
+        sim.advance(0.5 * np.clip(policy(o), -1, 1))
+        checked += 1
+    assert checked == 150 and not sim.failure  # a walk, so the states are varied (turns, swings)
+
+
+def test_observation_rejects_bad_buffers():
+    sim = Simulator()
+    with pytest.raises(ValueError, match="ref_q: expected 23 values"):
+        sim.observation(np.zeros(22), 0.0)
+    with pytest.raises(TypeError, match="out: expected a C-contiguous writable array"):
+        sim.observation(np.zeros(23), 0.0, out=np.zeros(170)[::2])
