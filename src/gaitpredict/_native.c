@@ -1,8 +1,10 @@
-/* Compiled inner loop of a simulation's control interval: the policy's observation and its MLP.
+/* Compiled parts of a simulation's control interval: the policy's observation, its MLP, and the
+ * check that a block of intervals holds no gait event.
  *
- * Both run once every control interval, between two rollouts of physics steps; in Python their
+ * They run once every control interval, between two rollouts of physics steps; in Python their
  * many small numpy calls cost more than the arithmetic (see benchmarks/simulate.py). Tests check
- * both against numpy formulations (tests/sim/test_observation.py, tests/policy/test_mlp.py).
+ * them against numpy formulations (tests/sim/test_observation.py, tests/policy/test_mlp.py,
+ * tests/sim/test_simulator.py).
  *
  * Arrays arrive through the buffer protocol (no numpy headers needed to build). Floating point is
  * compiled without contraction (-ffp-contract=off), so the vector (AVX2) and plain builds of the
@@ -14,6 +16,12 @@
 
 #define NJ 23 /* actuated joints */
 #define OBS 85 /* observation size */
+/* sensor columns (gaitpredict.sim.simulator): vertical ground force per foot, then the fall
+ * sensors, the last of them the leg-collision sensor */
+#define SENS_R_VERTICAL 2
+#define SENS_L_VERTICAL 6
+#define SENS_FALL_START 8
+#define SENS_LEGS 14
 
 typedef struct {
     Py_buffer view;
@@ -203,9 +211,57 @@ static PyObject *mlp(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* quiet_block(sens, state, sub, nq, nv, first_time, dt, contact_n, in_contact_r, in_contact_l,
+ *             max_speed, min_height) -> bool
+ * True when a block of whole control intervals (sensor rows and full physics state rows: time,
+ * qpos, qvel, ...) holds no gait event: at every interval's end the state is finite, no speed
+ * exceeds max_speed and the pelvis is above min_height; time never goes back; neither foot's
+ * contact changes; no fall or leg-collision sensor fires. GaitEvents.scan then skips its full
+ * (numpy) analysis, which finds nothing in such a block. */
+static PyObject *quiet_block(PyObject *self, PyObject *args) {
+    PyObject *o_sens, *o_state;
+    int sub, nq, nv, in_r, in_l;
+    double first_time, dt, contact_n, max_speed, min_height;
+    if (!PyArg_ParseTuple(args, "OOiiidddppdd", &o_sens, &o_state, &sub, &nq, &nv, &first_time, &dt, &contact_n,
+                          &in_r, &in_l, &max_speed, &min_height))
+        return NULL;
+    buf_t b[2] = {{0}};
+    if (borrow(o_sens, &b[0], "d", -1, 0, "sens") || borrow(o_state, &b[1], "d", -1, 0, "state")) {
+        release(b, 2);
+        return NULL;
+    }
+    int ok = b[0].view.ndim == 2 && b[1].view.ndim == 2 && sub > 0 && b[0].view.shape[0] == b[1].view.shape[0] &&
+             b[0].view.shape[0] % sub == 0 && b[0].view.shape[1] > SENS_LEGS && nq > 2 && nv > 0 && b[1].view.shape[1] >= 1 + nq + nv;
+    if (!ok) {
+        release(b, 2);
+        PyErr_SetString(PyExc_ValueError, "quiet_block: expected sens and state blocks of whole intervals");
+        return NULL;
+    }
+    const Py_ssize_t n = b[0].view.shape[0], ns = b[0].view.shape[1], nx = b[1].view.shape[1];
+    const double *sens = b[0].view.buf, *state = b[1].view.buf;
+    int quiet = 1;
+    for (Py_ssize_t k = 0; k < n && quiet; k++) {
+        const double *s = sens + k * ns, *x = state + k * nx;
+        if (x[0] < first_time + (k + 0.5) * dt) quiet = 0; /* MuJoCo reset the state: time went back */
+        if ((s[SENS_R_VERTICAL] < -contact_n) != in_r || (s[SENS_L_VERTICAL] < -contact_n) != in_l) quiet = 0;
+        for (Py_ssize_t c = SENS_FALL_START; c < ns; c++)
+            if (s[c] != 0.0) quiet = 0; /* a fall or leg-collision sensor (or a NaN) */
+        if ((k + 1) % sub == 0) { /* an interval's end */
+            for (int i = 0; i < nq + nv; i++)
+                if (!isfinite(x[1 + i])) quiet = 0;
+            for (int i = 0; i < nv; i++)
+                if (fabs(x[1 + nq + i]) > max_speed) quiet = 0;
+            if (x[2] < min_height) quiet = 0; /* qpos[1]: pelvis height */
+        }
+    }
+    release(b, 2);
+    return PyBool_FromLong(quiet);
+}
+
 static PyMethodDef methods[] = {
     {"observation", observation, METH_VARARGS, "Policy observation of the current state into out (85,)."},
     {"mlp", mlp, METH_VARARGS, "Deterministic MLP policy action of one observation into out."},
+    {"quiet_block", quiet_block, METH_VARARGS, "Whether a block of control intervals holds no gait event."},
     {NULL, NULL, 0, NULL},
 };
 

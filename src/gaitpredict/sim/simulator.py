@@ -395,6 +395,7 @@ class GaitEvents:
         self.started = start_phase % 1.0 < 1e-9
         # full physics state rows: time, qpos (nq), qvel (nv), ...
         self._height = 1 + 1  # qpos[1]: pelvis height
+        self._nq, self._nv = nq, nv
         self._qv = slice(1, 1 + nq + nv)
         self._v = slice(1 + nq, 1 + nq + nv)
 
@@ -425,6 +426,10 @@ class GaitEvents:
         cfg, dt = self.cfg, self.dt
         n = sens.shape[0]
         m = n // sub
+        if _native.quiet_block(sens, state, sub, self._nq, self._nv, first_step * dt, dt, cfg.contact_threshold_n,
+                               self.in_contact["r"], self.in_contact["l"], cfg.max_speed, cfg.min_pelvis_height_m):
+            i = self._stall(first_step, m, sub, period_s, self._last_strike())  # the only event such a block can hold
+            return ("", 0.0, m) if i is None else ("stalled", (first_step + (i + 1) * sub) * dt, i)
         ends = state[sub - 1::sub]
         candidates = []  # (interval, priority, failure, time)
         x = ends[:, self._qv]
@@ -436,7 +441,7 @@ class GaitEvents:
             bad |= back.reshape(m, sub).any(axis=1)
             i = int(np.flatnonzero(bad)[0])
             candidates.append((i, 0, "diverged", (first_step + (i + 1) * sub) * dt))
-        last_before = self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
+        last_before = self._last_strike()
         on = sens[:, _SENS_VERTICAL] < -cfg.contact_threshold_n  # (n x 2): right, left
         counts = on.sum(axis=0).tolist()
         for col, side in enumerate(("r", "l")):
@@ -462,15 +467,29 @@ class GaitEvents:
         if low.any():
             i = int(np.flatnonzero(low)[0])
             candidates.append((i, 2, "fall", (first_step + (i + 1) * sub) * dt))
-        limit = cfg.max_stall_strides * period_s + period_s
-        strikes = self.heel_strikes_s["r"]
-        for i in range(m if (first_step + n) * dt - last_before > limit else 0):
-            now = (first_step + (i + 1) * sub) * dt
-            k = bisect.bisect_right(strikes, now + 0.5 * dt)  # strikes up to this interval's end
-            if now - (strikes[k - 1] if k else 0.0) > limit:
-                candidates.append((i, 3, "stalled", now))
-                break
+        i = self._stall(first_step, m, sub, period_s, last_before)
+        if i is not None:
+            candidates.append((i, 3, "stalled", (first_step + (i + 1) * sub) * dt))
         if not candidates:
             return "", 0.0, m
         i, _, what, t = min(candidates)
         return what, t, i
+
+    def _last_strike(self) -> float:
+        return self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
+
+    def _stall(self, first_step: int, m: int, sub: int, period_s: float, last_before: float) -> int | None:
+        """The first of ``m`` intervals from ``first_step`` that ends ``max_stall_strides`` (+1)
+        strides after the last right heel strike before it (or the start); ``last_before``: the last
+        strike before the block."""
+        dt = self.dt
+        limit = self.cfg.max_stall_strides * period_s + period_s
+        if (first_step + m * sub) * dt - last_before <= limit:
+            return None
+        strikes = self.heel_strikes_s["r"]
+        for i in range(m):
+            now = (first_step + (i + 1) * sub) * dt
+            k = bisect.bisect_right(strikes, now + 0.5 * dt)  # strikes up to this interval's end
+            if now - (strikes[k - 1] if k else 0.0) > limit:
+                return i
+        return None
