@@ -80,8 +80,8 @@ def test_gait_events_from_sensor_rows():
     assert ev.scan(np.zeros((32, 15)), state, 960, 16, 1.0) == ("fall", pytest.approx(992 * dt), 1)
 
 
-def test_scan_interval_does_not_change_the_outcome(library):
-    """Scanning gait events every interval or every few intervals gives the same runs."""
+def _event_cases(library):
+    """(curves, policy, start phase) of runs that walk, fall and collide."""
     from gaitpredict.curves.modification import stiff_knee
 
     space = stiff_knee()
@@ -92,9 +92,13 @@ def test_scan_interval_does_not_change_the_outcome(library):
     collapse = np.zeros(23)
     for name in ("knee_angle_r", "knee_angle_l", "hip_flexion_r", "hip_flexion_l"):
         collapse[C.ACTUATED.index(name)] = -1.0
-    cases += [(library[0], lambda o: collapse, 0.0), (library[3], shipped_policy(), 0.2)]  # a fall; 3 cycles
+    return cases + [(library[0], lambda o: collapse, 0.0), (library[3], shipped_policy(), 0.2)]  # a fall; 3 cycles
+
+
+def test_scan_interval_does_not_change_the_outcome(library):
+    """Scanning gait events every interval or every few intervals gives the same runs."""
     outcomes = set()
-    for curves, policy, phase in cases:
+    for curves, policy, phase in _event_cases(library):
         runs = [Simulator(SimConfig(scan_intervals=k)).run(curves, policy=policy, start_phase=phase, cycles=3)
                 for k in (1, 3, 8)]
         for r in runs[1:]:
@@ -102,6 +106,54 @@ def test_scan_interval_does_not_change_the_outcome(library):
             np.testing.assert_array_equal(r.qpos, runs[0].qpos)
         outcomes.add(runs[0].failure)
     assert outcomes == {"", "fall", "leg_collision"}
+
+
+def test_quiet_block_check_skips_only_blocks_without_events(library, monkeypatch):
+    """The compiled check lets the scan skip blocks with no event: analysing every block in full
+    gives the same runs, heel strikes included."""
+    import types
+
+    import gaitpredict.sim.simulator as S
+
+    def runs():
+        return [Simulator(SimConfig(scan_intervals=1)).run(c, policy=p, start_phase=ph, cycles=3)
+                for c, p, ph in _event_cases(library)]
+
+    quick = runs()
+    monkeypatch.setattr(S, "_native", types.SimpleNamespace(observation=S._native.observation,
+                                                            quiet_block=lambda *args: False))
+    for a, b in zip(quick, runs()):
+        assert a.summary() == b.summary() and a.heel_strikes_s == b.heel_strikes_s
+
+
+def test_quiet_block_flags_every_event():
+    from gaitpredict import _native
+
+    sim = Simulator()
+    nq, nv, sub, dt = sim.model.nq, sim.model.nv, 16, sim.dt
+    sens = np.zeros((2 * sub, sim.model.nsensordata))
+    state = np.zeros((2 * sub, sim.nstate))
+    state[:, 0] = (100 + 1 + np.arange(2 * sub)) * dt  # time after each step, from step 100
+    state[:, 2] = 0.9  # pelvis height
+    sens[:, [2, 6]] = -500.0  # both feet loaded
+
+    def quiet(sens=sens, state=state, feet=(True, True)):
+        return _native.quiet_block(sens, state, sub, nq, nv, 100 * dt, dt, 20.0, *feet, 100.0, 0.55)
+
+    assert quiet()
+    assert not quiet(feet=(True, False))  # the left foot was off the ground: it lands
+    for edit in (lambda s, x: s.__setitem__((5, 6), -5.0),  # left toe-off mid-interval
+                 lambda s, x: s.__setitem__((7, 9), 1.0),  # a fall sensor
+                 lambda s, x: s.__setitem__((7, 14), 1.0),  # the leg-collision sensor
+                 lambda s, x: x.__setitem__((2 * sub - 1, 1 + 10), np.nan),  # NaN at an interval's end
+                 lambda s, x: x.__setitem__((sub - 1, 1 + nq + 3), 150.0),  # exploding speed
+                 lambda s, x: x.__setitem__((sub - 1, 2), 0.5),  # pelvis too low
+                 lambda s, x: x.__setitem__((20, 0), 0.0)):  # MuJoCo reset the time
+        s, x = sens.copy(), state.copy()
+        edit(s, x)
+        assert not quiet(s, x)
+    with pytest.raises(ValueError, match="whole intervals"):
+        _native.quiet_block(sens[:20], state[:20], sub, nq, nv, 0.0, dt, 20.0, True, True, 100.0, 0.55)
 
 
 def test_rollout_roundtrip_and_cycles(tmp_path, sim, library):
