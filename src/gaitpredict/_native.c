@@ -258,9 +258,59 @@ static PyObject *quiet_block(PyObject *self, PyObject *args) {
     return PyBool_FromLong(quiet);
 }
 
+/* hermite(y, dy, phase, tx_column, stride_length, out): CurveSet.targets, the cubic Hermite
+ * interpolation of a periodic table (n + 1 rows x ncoord: values and phase derivatives at k / n) at
+ * unwrapped phases, pelvis_tx (column tx_column, -1: none) advancing one stride length per cycle.
+ * The same operations in the same order as the numpy formulation, so the same bits. */
+static PyObject *hermite(PyObject *self, PyObject *args) {
+    PyObject *o_y, *o_dy, *o_phase, *o_out;
+    int tx;
+    double stride;
+    if (!PyArg_ParseTuple(args, "OOOidO", &o_y, &o_dy, &o_phase, &tx, &stride, &o_out)) return NULL;
+    buf_t b[4] = {{0}};
+    if (borrow(o_y, &b[0], "d", -1, 0, "y") || borrow(o_dy, &b[1], "d", -1, 0, "dy") ||
+        borrow(o_phase, &b[2], "d", -1, 0, "phase") || borrow(o_out, &b[3], "d", -1, 1, "out")) {
+        release(b, 4);
+        return NULL;
+    }
+    const Py_ssize_t rows = b[0].view.ndim == 2 ? b[0].view.shape[0] : 0, nc = b[0].view.ndim == 2 ? b[0].view.shape[1] : 0;
+    const Py_ssize_t m = b[2].view.len / (Py_ssize_t)sizeof(double);
+    if (rows < 2 || b[1].view.len != b[0].view.len || b[3].view.len != m * nc * (Py_ssize_t)sizeof(double) ||
+        tx >= nc) {
+        release(b, 4);
+        PyErr_SetString(PyExc_ValueError, "hermite: expected y, dy (n+1 x ncoord), phase (m,) and out (m x ncoord)");
+        return NULL;
+    }
+    const double *y = b[0].view.buf, *dy = b[1].view.buf, *phase = b[2].view.buf;
+    double *out = b[3].view.buf;
+    const Py_ssize_t n = rows - 1;
+    const double h = 1.0 / (double)n;
+    for (Py_ssize_t r = 0; r < m; r++) {
+        double mod = fmod(phase[r], 1.0); /* numpy's floor-mod */
+        if (mod != 0.0) {
+            if (mod < 0.0) mod += 1.0;
+        } else {
+            mod = copysign(0.0, 1.0);
+        }
+        const double s = mod * (double)n;
+        Py_ssize_t i = (Py_ssize_t)s;
+        if (i > n - 1) i = n - 1;
+        const double t = s - (double)i, t2 = t * t, t3 = t * t * t;
+        const double a0 = 2.0 * t3 - 3.0 * t2 + 1.0, a1 = (t3 - 2.0 * t2 + t) * h;
+        const double a2 = -2.0 * t3 + 3.0 * t2, a3 = (t3 - t2) * h;
+        const double *y0 = y + i * nc, *y1 = y0 + nc, *d0 = dy + i * nc, *d1 = d0 + nc;
+        double *o = out + r * nc;
+        for (Py_ssize_t j = 0; j < nc; j++) o[j] = a0 * y0[j] + a1 * d0[j] + a2 * y1[j] + a3 * d1[j];
+        if (tx >= 0) o[tx] += stride * phase[r];
+    }
+    release(b, 4);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"observation", observation, METH_VARARGS, "Policy observation of the current state into out (85,)."},
     {"mlp", mlp, METH_VARARGS, "Deterministic MLP policy action of one observation into out."},
+    {"hermite", hermite, METH_VARARGS, "Cubic Hermite interpolation of a periodic curve table."},
     {"quiet_block", quiet_block, METH_VARARGS, "Whether a block of control intervals holds no gait event."},
     {NULL, NULL, 0, NULL},
 };

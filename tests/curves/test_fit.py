@@ -73,3 +73,20 @@ def test_stiff_knee_preset_maps_to_periodic_curves(library):
     np.testing.assert_array_equal(mod.values[untouched], library[0].values[untouched])
     with pytest.raises(ConfigError):
         space.apply(library[0], vec[:10])
+
+
+def test_compiled_targets_are_the_numpy_hermite_formula(library):
+    """``targets`` (compiled) gives the bits of the cubic Hermite formula in numpy, negative and
+    many-cycle phases included."""
+    s = library[4]
+    y, dy = s._table
+    n = s.TABLE_SAMPLES
+    phase = np.concatenate([np.random.default_rng(2).uniform(-0.5, 16.0, 3000), [-0.0, 0.0, 1.0, -1.0, 2.9999999]])
+    u = np.mod(phase, 1.0) * n
+    i = np.minimum(u.astype(np.int64), n - 1)
+    t = (u - i)[:, None]
+    h, t2, t3 = 1.0 / n, t * t, t * t * t
+    q = ((2 * t3 - 3 * t2 + 1) * y[i] + (t3 - 2 * t2 + t) * h * dy[i]
+         + (-2 * t3 + 3 * t2) * y[i + 1] + (t3 - t2) * h * dy[i + 1])
+    q[:, s.coordinate_names.index("pelvis_tx")] += s.stride_length_m * phase
+    np.testing.assert_array_equal(s.targets(phase), q)

@@ -33,7 +33,7 @@ def test_observation_matches_numpy(library, start_phase):
     while not sim.exhausted and checked < 150:
         i = sim.steps
         o = sim.observe()
-        expected = observation_numpy(sim.data, sim.targets[i], float(sim.phases[i]) % 1.0, sim.ref_pelvis[i])
+        expected = observation_numpy(sim.data, sim.targets[i], float(sim.phases[i]) % 1.0, sim.ref_pelvis[i // 16])
         np.testing.assert_allclose(o, expected, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(sim.observation(sim.targets[i], 0.25)[81:], 0.0)  # no reference pelvis
         sim.advance(0.5 * np.clip(policy(o), -1, 1))

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gaitpredict import _native
 from gaitpredict import coordinates as C
 from gaitpredict.curves import nurbs
 from gaitpredict.errors import GaitError
@@ -104,21 +105,15 @@ class CurveSet:
         out.__dict__["_table"] = (y, dy)  # cached_property storage of a frozen dataclass
         return out
 
-    def targets(self, phase: np.ndarray) -> np.ndarray:
+    def targets(self, phase: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Fast curve positions (n x ncoord) at unwrapped ``phase``: cubic Hermite interpolation of
-        a dense table of the exact curves (``evaluate`` is the exact path; pelvis_tx included)."""
+        a dense table of the exact curves (``evaluate`` is the exact path; pelvis_tx included).
+        Compiled (``_native.hermite``); ``out``: an (n x ncoord) array to fill."""
         y, dy = self._table
-        n = self.TABLE_SAMPLES
-        phase = np.asarray(phase, dtype=float)
-        s = np.mod(phase, 1.0) * n
-        i = np.minimum(s.astype(np.int64), n - 1)
-        t = (s - i)[:, None]
-        h = 1.0 / n
-        t2, t3 = t * t, t * t * t
-        q = ((2 * t3 - 3 * t2 + 1) * y[i] + (t3 - 2 * t2 + t) * h * dy[i]
-             + (-2 * t3 + 3 * t2) * y[i + 1] + (t3 - t2) * h * dy[i + 1])
-        if "pelvis_tx" in self.coordinate_names:
-            q[:, self.coordinate_names.index("pelvis_tx")] += self.stride_length_m * phase
+        phase = np.ascontiguousarray(phase, dtype=float).reshape(-1)
+        q = np.empty((phase.shape[0], y.shape[1])) if out is None else out
+        names = self.coordinate_names
+        _native.hermite(y, dy, phase, names.index("pelvis_tx") if "pelvis_tx" in names else -1, self.stride_length_m, q)
         return q
 
     def with_values(self, values: np.ndarray, *, name: str | None = None) -> CurveSet:

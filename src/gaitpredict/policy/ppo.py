@@ -38,6 +38,9 @@ class PPOConfig:
     envs_per_worker: int = 16
     #: Policy steps per environment per iteration (batch = n_workers * envs_per_worker * this).
     rollout_steps: int = 128
+    #: Each worker's environments in this many groups, stepped while the next group's actions are
+    #: chosen (1: lockstep).
+    env_groups: int = 2
     gamma: float = 0.95
     gae_lambda: float = 0.95
     clip: float = 0.2
@@ -75,7 +78,7 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
     return [ImitationEnv(curves, cfg) for _ in range(n_env)]
 
 
-def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.SeedSequence):
+def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, groups: int, seed_seq: np.random.SeedSequence):
     os.environ["OMP_NUM_THREADS"] = "1"
     from gaitpredict.policy.env import step_envs
 
@@ -83,22 +86,24 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq:
     seeds = seed_seq.generate_state(n_env)
     obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(envs, seeds)])
     remote.send(obs)
+    parts = np.array_split(np.arange(n_env), groups)
     while True:
-        cmd, data = remote.recv()
+        cmd, g, data = remote.recv()
         if cmd == "close":
             remote.close()
             return
-        n = len(envs)
-        o = np.empty_like(obs)
+        group = [envs[i] for i in parts[g]]
+        n = len(group)
+        o = np.empty((n, obs.shape[1]))
         rew, term, trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
-        final = np.zeros_like(obs)
+        final = np.zeros_like(o)
         ep_info = []
         if task == "imitation":
-            o[:], rew[:], term[:], trunc[:], _, _ = step_envs(envs, data)
+            o[:], rew[:], term[:], trunc[:], _, _ = step_envs(group, data)
         else:
-            for i, e in enumerate(envs):
+            for i, e in enumerate(group):
                 o[i], rew[i], term[i], trunc[i], _ = e.step(data[i])
-        for i, e in enumerate(envs):
+        for i, e in enumerate(group):
             if term[i] or trunc[i]:
                 final[i] = o[i]
                 sim = getattr(e, "sim", None)
@@ -108,35 +113,46 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq:
 
 
 class VecEnv:
-    """Environments spread over worker processes; stepped in lockstep."""
+    """Environments spread over worker processes, each worker's in ``groups`` groups stepped
+    asynchronously: while the workers step one group, the trainer chooses the next group's
+    actions (the workers never wait for inference, only for the PPO update)."""
 
     def __init__(self, cfg: PPOConfig, seed_seq: np.random.SeedSequence):
         ctx = mp.get_context("spawn")
         self.remotes, self.procs = [], []
+        groups = min(cfg.env_groups, cfg.envs_per_worker)
         for child_seq in seed_seq.spawn(cfg.n_workers):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker, child_seq),
-                            daemon=True)
+            p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker, groups,
+                                                  child_seq), daemon=True)
             p.start()
             self.remotes.append(parent)
             self.procs.append(p)
         self.obs = np.concatenate([r.recv() for r in self.remotes])
         self.n = self.obs.shape[0]
+        k = cfg.envs_per_worker
+        # global indices of group g: that group's environments in every worker
+        self.groups = [np.concatenate([w * k + part for w in range(cfg.n_workers)])
+                       for part in np.array_split(np.arange(k), groups)]
 
-    def step(self, actions: np.ndarray):
-        k = self.n // len(self.remotes)
+    def send(self, g: int, actions: np.ndarray) -> None:
+        """Step group ``g`` with ``actions`` (rows in ``groups[g]`` order); returns at once."""
+        k = actions.shape[0] // len(self.remotes)
         for i, r in enumerate(self.remotes):
-            r.send(("step", actions[i * k:(i + 1) * k]))
+            r.send(("step", g, actions[i * k:(i + 1) * k]))
+
+    def recv(self, g: int):
+        """Results of group ``g``'s last step: obs (after any reset), reward, terminated, truncated,
+        final obs of ended episodes, and (length_s, cycles) of each ended episode."""
         parts = [r.recv() for r in self.remotes]
         out = [np.concatenate([p[j] for p in parts]) for j in range(5)]
-        infos = [x for p in parts for x in p[5]]
-        self.obs = out[0]
-        return (*out, infos)
+        self.obs[self.groups[g]] = out[0]
+        return (*out, [x for p in parts for x in p[5]])
 
     def close(self):
         for r in self.remotes:
             try:
-                r.send(("close", None))
+                r.send(("close", 0, None))
             except (BrokenPipeError, OSError):
                 pass
         for p in self.procs:
@@ -177,6 +193,17 @@ class RunningNorm:
 
 
 # -- training ---------------------------------------------------------------------------------
+
+
+class _Batch:
+    """One iteration's samples, (T x n_env [x dim]) each; obs normalised as the networks saw them."""
+
+    def __init__(self, T: int, n: int, n_obs: int, n_act: int):
+        self.T = T
+        self.obs = np.zeros((T, n, n_obs), np.float32)
+        self.act = np.zeros((T, n, n_act))
+        self.logp, self.rew, self.val = np.zeros((T, n)), np.zeros((T, n)), np.zeros((T, n))
+        self.done = np.zeros((T, n), bool)
 
 
 class Trainer:
@@ -273,6 +300,50 @@ class Trainer:
                 "versions": {"torch": torch.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}}
         (self.run_dir / "run.json").write_text(json.dumps(info, indent=1))
 
+    def _collect(self, envs: VecEnv, b: _Batch, std: float, ep_return: np.ndarray, episodes: dict) -> None:
+        """Fill ``b`` with ``b.T`` steps of every environment. Each group's actions are sent as soon
+        as its previous step comes back, so the workers step the other groups meanwhile."""
+        torch, cfg, idx = self.torch, self.cfg, envs.groups
+
+        def act(g: int, t: int) -> None:
+            obs = envs.obs[idx[g]]
+            self.norm.update(obs)
+            x = np.clip((obs - self.norm.mean) / self.norm.std, -10, 10).astype(np.float32)
+            with torch.no_grad():
+                xt = torch.from_numpy(x)
+                mu = self.actor(xt).numpy()
+                b.val[t, idx[g]] = self.critic(xt).numpy()[:, 0]
+            a = mu + std * self.rng.standard_normal(mu.shape)
+            b.obs[t, idx[g]], b.act[t, idx[g]] = x, a
+            b.logp[t, idx[g]] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
+            envs.send(g, a)
+
+        def collect(g: int, t: int) -> None:
+            _, r, term, trunc, final, infos = envs.recv(g)
+            if trunc.any():  # bootstrap truncated episodes with the value of their last state
+                xf = torch.as_tensor(np.clip((final[trunc] - self.norm.mean) / self.norm.std, -10, 10),
+                                     dtype=torch.float32)
+                with torch.no_grad():
+                    r = r.copy()
+                    r[trunc] += cfg.gamma * self.critic(xf).numpy()[:, 0]
+            ended = term | trunc
+            b.rew[t, idx[g]], b.done[t, idx[g]] = r, ended
+            ret = ep_return[idx[g]] + r
+            episodes["return"].extend(ret[ended].tolist())
+            ret[ended] = 0.0
+            ep_return[idx[g]] = ret
+            for length, cycles in infos:
+                episodes["length_s"].append(length)
+                episodes["cycles"].append(cycles)
+
+        for g in range(len(idx)):
+            act(g, 0)
+        for t in range(b.T):
+            for g in range(len(idx)):
+                collect(g, t)
+                if t + 1 < b.T:
+                    act(g, t + 1)
+
     # the loop ------------------------------------------------------------------------------------
     def train(self, *, resume: bool = False) -> NumpyPolicy:
         torch, cfg = self.torch, self.cfg
@@ -307,42 +378,17 @@ class Trainer:
             tb = None
         n, T = envs.n, cfg.rollout_steps
         ep_return = np.zeros(n)
-        recent_returns, recent_len, recent_cycles = [], [], []
+        episodes = {"return": [], "length_s": [], "cycles": []}  # of every ended episode
+        recent_returns, recent_len, recent_cycles = episodes["return"], episodes["length_s"], episodes["cycles"]
         last_ckpt = time.perf_counter()
         try:
             while self.steps < cfg.total_steps:
                 t_iter = time.perf_counter()
                 frac = min(self.steps / (cfg.anneal_steps or cfg.total_steps), 1.0)
                 self.log_std.data.fill_(cfg.log_std_init + frac * (cfg.log_std_final - cfg.log_std_init))
-                obs_b = np.zeros((T, n, envs.obs.shape[1]))
-                act_b = np.zeros((T, n, self.n_act))
-                logp_b, rew_b, done_b, val_b = (np.zeros((T, n)) for _ in range(4))
                 std = float(np.exp(self.log_std.item() if self.log_std.numel() == 1 else self.log_std[0].item()))
-                for t in range(T):
-                    obs = envs.obs
-                    self.norm.update(obs)
-                    x = torch.as_tensor(np.clip((obs - self.norm.mean) / self.norm.std, -10, 10), dtype=torch.float32)
-                    with torch.no_grad():
-                        mu = self.actor(x).numpy()
-                        v = self.critic(x).numpy()[:, 0]
-                    a = mu + std * self.rng.standard_normal(mu.shape)
-                    logp = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
-                    o2, r, term, trunc, final, infos = envs.step(a)
-                    if trunc.any():  # bootstrap truncated episodes with the value of their last state
-                        xf = torch.as_tensor(np.clip((final[trunc] - self.norm.mean) / self.norm.std, -10, 10),
-                                             dtype=torch.float32)
-                        with torch.no_grad():
-                            r = r.copy()
-                            r[trunc] += cfg.gamma * self.critic(xf).numpy()[:, 0]
-                    obs_b[t], act_b[t], logp_b[t], rew_b[t], val_b[t] = x.numpy(), a, logp, r, v
-                    done_b[t] = term | trunc
-                    ep_return += r
-                    for i in np.flatnonzero(term | trunc):
-                        recent_returns.append(ep_return[i])
-                        ep_return[i] = 0.0
-                    for length, cyc in infos:
-                        recent_len.append(length)
-                        recent_cycles.append(cyc)
+                batch = _Batch(T, n, envs.obs.shape[1], self.n_act)
+                self._collect(envs, batch, std, ep_return, episodes)
                 t_collect = time.perf_counter() - t_iter
                 # GAE
                 with torch.no_grad():
@@ -352,18 +398,18 @@ class Trainer:
                 adv = np.zeros((T, n))
                 gae = np.zeros(n)
                 for t in reversed(range(T)):
-                    nv = last_v if t == T - 1 else val_b[t + 1]
-                    nonterm = 1.0 - done_b[t]
-                    delta = rew_b[t] + cfg.gamma * nv * nonterm - val_b[t]
+                    nv = last_v if t == T - 1 else batch.val[t + 1]
+                    nonterm = 1.0 - batch.done[t]
+                    delta = batch.rew[t] + cfg.gamma * nv * nonterm - batch.val[t]
                     gae = delta + cfg.gamma * cfg.gae_lambda * nonterm * gae
                     adv[t] = gae
-                ret = adv + val_b
+                ret = adv + batch.val
                 # PPO update
                 t_up = time.perf_counter()
                 B = T * n
-                X = torch.as_tensor(obs_b.reshape(B, -1), dtype=torch.float32)
-                A = torch.as_tensor(act_b.reshape(B, -1), dtype=torch.float32)
-                LP = torch.as_tensor(logp_b.reshape(B), dtype=torch.float32)
+                X = torch.as_tensor(batch.obs.reshape(B, -1), dtype=torch.float32)
+                A = torch.as_tensor(batch.act.reshape(B, -1), dtype=torch.float32)
+                LP = torch.as_tensor(batch.logp.reshape(B), dtype=torch.float32)
                 ADV = torch.as_tensor(adv.reshape(B), dtype=torch.float32)
                 RET = torch.as_tensor(ret.reshape(B), dtype=torch.float32)
                 kls, clipfracs, pls, vls = [], [], [], []

@@ -230,7 +230,8 @@ class Simulator:
         # Target at the start of every step, filled in blocks as the run advances (runs that fall
         # early never pay for the rest).
         self.targets = np.empty((nstep + 1, 23))
-        self.ref_pelvis = np.empty((nstep + 1, 4))  # reference pelvis up-axis (heading frame), height
+        # reference pelvis up-axis (heading frame) and height at the start of every control interval
+        self.ref_pelvis = np.empty((nstep // sub + 1, 4))
         self._targets_ready = 0
         self._extend_targets(1)
         self.reset(curves, start_phase)
@@ -270,8 +271,11 @@ class Simulator:
         b = min(max(upto, a + min(max(64, a), 1024)), self.targets.shape[0])
         q = self.curves.targets(self.phases[a:b])
         self.targets[a:b] = q[:, 6:]
-        self.ref_pelvis[a:b, 0:3] = reference.pelvis_up_heading(q[:, 0:3])
-        self.ref_pelvis[a:b, 3] = q[:, 4]
+        sub = self.cfg.control_substeps
+        k0, k1 = -(-a // sub), -(-b // sub)  # the intervals starting in steps a..b-1
+        starts = q[np.arange(k0, k1) * sub - a]
+        self.ref_pelvis[k0:k1, 0:3] = reference.pelvis_up_heading(starts[:, 0:3])
+        self.ref_pelvis[k0:k1, 3] = starts[:, 4]
         self._targets_ready = b
 
     def observe(self, out: np.ndarray | None = None) -> np.ndarray:
@@ -279,7 +283,8 @@ class Simulator:
         i = self.steps
         if i >= self._targets_ready:
             self._extend_targets(i + 1)
-        return self.observation(self.targets[i], float(self.phases[i]) % 1.0, out, self.ref_pelvis[i])
+        return self.observation(self.targets[i], float(self.phases[i]) % 1.0, out,
+                                self.ref_pelvis[i // self.cfg.control_substeps])
 
     def advance(self, correction: np.ndarray) -> str:
         """Run one control interval with a joint-target ``correction`` (23,) in rad and its gait
