@@ -1,5 +1,5 @@
 /* Compiled parts of a simulation's control interval: the policy's observation, its MLP, and the
- * check that a block of intervals holds no gait event.
+ * first pass over a block of intervals' gait events, and the curve table interpolation.
  *
  * They run once every control interval, between two rollouts of physics steps; in Python their
  * many small numpy calls cost more than the arithmetic (see benchmarks/simulate.py). Tests check
@@ -211,19 +211,21 @@ static PyObject *mlp(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-/* quiet_block(sens, state, sub, nq, nv, first_time, dt, contact_n, in_contact_r, in_contact_l,
- *             max_speed, min_height) -> bool
- * True when a block of whole control intervals (sensor rows and full physics state rows: time,
- * qpos, qvel, ...) holds no gait event: at every interval's end the state is finite, no speed
- * exceeds max_speed and the pelvis is above min_height; time never goes back; neither foot's
- * contact changes; no fall or leg-collision sensor fires. GaitEvents.scan then skips its full
- * (numpy) analysis, which finds nothing in such a block. */
-static PyObject *quiet_block(PyObject *self, PyObject *args) {
+/* scan_block(sens, state, sub, nq, nv, first_time, dt, contact_n, in_contact_r, in_contact_l,
+ *            max_speed, min_height) -> (other_events, contact_changes)
+ * A block of whole control intervals: sensor rows and full physics state rows (time, qpos, qvel,
+ * ...). contact_changes: (row, foot, loaded) wherever a foot's contact (vertical force beyond
+ * contact_n; foot 0 right, 1 left) differs from the row before (from in_contact_* before the
+ * first). other_events is False when nothing else can have happened: at every interval's end the
+ * state is finite, no speed exceeds max_speed and the pelvis is above min_height; time never goes
+ * back; no fall or leg-collision sensor fires. GaitEvents.scan skips its full (numpy) analysis of
+ * such a block, which would find nothing in it. */
+static PyObject *scan_block(PyObject *self, PyObject *args) {
     PyObject *o_sens, *o_state;
-    int sub, nq, nv, in_r, in_l;
+    int sub, nq, nv, in_contact[2];
     double first_time, dt, contact_n, max_speed, min_height;
     if (!PyArg_ParseTuple(args, "OOiiidddppdd", &o_sens, &o_state, &sub, &nq, &nv, &first_time, &dt, &contact_n,
-                          &in_r, &in_l, &max_speed, &min_height))
+                          &in_contact[0], &in_contact[1], &max_speed, &min_height))
         return NULL;
     buf_t b[2] = {{0}};
     if (borrow(o_sens, &b[0], "d", -1, 0, "sens") || borrow(o_state, &b[1], "d", -1, 0, "state")) {
@@ -231,31 +233,44 @@ static PyObject *quiet_block(PyObject *self, PyObject *args) {
         return NULL;
     }
     int ok = b[0].view.ndim == 2 && b[1].view.ndim == 2 && sub > 0 && b[0].view.shape[0] == b[1].view.shape[0] &&
-             b[0].view.shape[0] % sub == 0 && b[0].view.shape[1] > SENS_LEGS && nq > 2 && nv > 0 && b[1].view.shape[1] >= 1 + nq + nv;
+             b[0].view.shape[0] % sub == 0 && b[0].view.shape[1] > SENS_LEGS && nq > 2 && nv > 0 &&
+             b[1].view.shape[1] >= 1 + nq + nv;
     if (!ok) {
         release(b, 2);
-        PyErr_SetString(PyExc_ValueError, "quiet_block: expected sens and state blocks of whole intervals");
+        PyErr_SetString(PyExc_ValueError, "scan_block: expected sens and state blocks of whole intervals");
         return NULL;
     }
     const Py_ssize_t n = b[0].view.shape[0], ns = b[0].view.shape[1], nx = b[1].view.shape[1];
     const double *sens = b[0].view.buf, *state = b[1].view.buf;
-    int quiet = 1;
-    for (Py_ssize_t k = 0; k < n && quiet; k++) {
+    const int foot_col[2] = {SENS_R_VERTICAL, SENS_L_VERTICAL};
+    PyObject *changes = PyList_New(0);
+    int other = 0;
+    for (Py_ssize_t k = 0; k < n && changes; k++) {
         const double *s = sens + k * ns, *x = state + k * nx;
-        if (x[0] < first_time + (k + 0.5) * dt) quiet = 0; /* MuJoCo reset the state: time went back */
-        if ((s[SENS_R_VERTICAL] < -contact_n) != in_r || (s[SENS_L_VERTICAL] < -contact_n) != in_l) quiet = 0;
-        for (Py_ssize_t c = SENS_FALL_START; c < ns; c++)
-            if (s[c] != 0.0) quiet = 0; /* a fall or leg-collision sensor (or a NaN) */
+        if (x[0] < first_time + (k + 0.5) * dt) other = 1; /* MuJoCo reset the state: time went back */
+        for (int f = 0; f < 2; f++) {
+            const int loaded = s[foot_col[f]] < -contact_n;
+            if (loaded != in_contact[f]) {
+                in_contact[f] = loaded;
+                PyObject *c = Py_BuildValue("(nii)", k, f, loaded);
+                if (!c || PyList_Append(changes, c) != 0) Py_CLEAR(changes);
+                Py_XDECREF(c);
+                if (!changes) break;
+            }
+        }
+        for (Py_ssize_t c = SENS_FALL_START; c <= SENS_LEGS; c++)
+            if (s[c] != 0.0) other = 1; /* a fall or leg-collision sensor (or a NaN) */
         if ((k + 1) % sub == 0) { /* an interval's end */
             for (int i = 0; i < nq + nv; i++)
-                if (!isfinite(x[1 + i])) quiet = 0;
+                if (!isfinite(x[1 + i])) other = 1;
             for (int i = 0; i < nv; i++)
-                if (fabs(x[1 + nq + i]) > max_speed) quiet = 0;
-            if (x[2] < min_height) quiet = 0; /* qpos[1]: pelvis height */
+                if (fabs(x[1 + nq + i]) > max_speed) other = 1;
+            if (x[2] < min_height) other = 1; /* qpos[1]: pelvis height */
         }
     }
     release(b, 2);
-    return PyBool_FromLong(quiet);
+    if (!changes) return NULL;
+    return Py_BuildValue("(NN)", PyBool_FromLong(other), changes);
 }
 
 /* hermite(y, dy, phase, tx_column, stride_length, out): CurveSet.targets, the cubic Hermite
@@ -311,7 +326,8 @@ static PyMethodDef methods[] = {
     {"observation", observation, METH_VARARGS, "Policy observation of the current state into out (85,)."},
     {"mlp", mlp, METH_VARARGS, "Deterministic MLP policy action of one observation into out."},
     {"hermite", hermite, METH_VARARGS, "Cubic Hermite interpolation of a periodic curve table."},
-    {"quiet_block", quiet_block, METH_VARARGS, "Whether a block of control intervals holds no gait event."},
+    {"scan_block", scan_block, METH_VARARGS, "Foot contact changes in a block of control intervals, and whether "
+                                              "anything else may have happened."},
     {NULL, NULL, 0, NULL},
 };
 

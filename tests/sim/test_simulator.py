@@ -108,9 +108,9 @@ def test_scan_interval_does_not_change_the_outcome(library):
     assert outcomes == {"", "fall", "leg_collision"}
 
 
-def test_quiet_block_check_skips_only_blocks_without_events(library, monkeypatch):
-    """The compiled check lets the scan skip blocks with no event: analysing every block in full
-    gives the same runs, heel strikes included."""
+def test_first_pass_skips_only_blocks_without_failures(library, monkeypatch):
+    """The compiled first pass lets the scan skip the failure analysis of blocks where none can
+    be: analysing every block in full gives the same runs, heel strikes included."""
     import types
 
     import gaitpredict.sim.simulator as S
@@ -120,13 +120,17 @@ def test_quiet_block_check_skips_only_blocks_without_events(library, monkeypatch
                 for c, p, ph in _event_cases(library)]
 
     quick = runs()
-    monkeypatch.setattr(S, "_native", types.SimpleNamespace(observation=S._native.observation,
-                                                            quiet_block=lambda *args: False))
+    native = S._native
+
+    def always_full(*args):
+        return True, native.scan_block(*args)[1]
+
+    monkeypatch.setattr(S, "_native", types.SimpleNamespace(observation=native.observation, scan_block=always_full))
     for a, b in zip(quick, runs()):
         assert a.summary() == b.summary() and a.heel_strikes_s == b.heel_strikes_s
 
 
-def test_quiet_block_flags_every_event():
+def test_first_pass_flags_every_event():
     from gaitpredict import _native
 
     sim = Simulator()
@@ -137,13 +141,15 @@ def test_quiet_block_flags_every_event():
     state[:, 2] = 0.9  # pelvis height
     sens[:, [2, 6]] = -500.0  # both feet loaded
 
-    def quiet(sens=sens, state=state, feet=(True, True)):
-        return _native.quiet_block(sens, state, sub, nq, nv, 100 * dt, dt, 20.0, *feet, 100.0, 0.55)
+    def first_pass(sens=sens, state=state, feet=(True, True)):
+        return _native.scan_block(sens, state, sub, nq, nv, 100 * dt, dt, 20.0, *feet, 100.0, 0.55)
 
-    assert quiet()
-    assert not quiet(feet=(True, False))  # the left foot was off the ground: it lands
-    for edit in (lambda s, x: s.__setitem__((5, 6), -5.0),  # left toe-off mid-interval
-                 lambda s, x: s.__setitem__((7, 9), 1.0),  # a fall sensor
+    assert first_pass() == (False, [])
+    assert first_pass(feet=(True, False)) == (False, [(0, 1, True)])  # the left foot lands at once
+    lift = sens.copy()
+    lift[5:9, 6] = -5.0  # the left foot off the ground for four steps
+    assert first_pass(lift) == (False, [(5, 1, False), (9, 1, True)])
+    for edit in (lambda s, x: s.__setitem__((7, 9), 1.0),  # a fall sensor
                  lambda s, x: s.__setitem__((7, 14), 1.0),  # the leg-collision sensor
                  lambda s, x: x.__setitem__((2 * sub - 1, 1 + 10), np.nan),  # NaN at an interval's end
                  lambda s, x: x.__setitem__((sub - 1, 1 + nq + 3), 150.0),  # exploding speed
@@ -151,9 +157,9 @@ def test_quiet_block_flags_every_event():
                  lambda s, x: x.__setitem__((20, 0), 0.0)):  # MuJoCo reset the time
         s, x = sens.copy(), state.copy()
         edit(s, x)
-        assert not quiet(s, x)
+        assert first_pass(s, x) == (True, [])
     with pytest.raises(ValueError, match="whole intervals"):
-        _native.quiet_block(sens[:20], state[:20], sub, nq, nv, 0.0, dt, 20.0, True, True, 100.0, 0.55)
+        _native.scan_block(sens[:20], state[:20], sub, nq, nv, 0.0, dt, 20.0, True, True, 100.0, 0.55)
 
 
 def test_rollout_roundtrip_and_cycles(tmp_path, sim, library):

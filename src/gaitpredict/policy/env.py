@@ -112,19 +112,22 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     """Step several environments (one control interval each) with the reward of all computed in
     one vectorised pass; returns stacked (obs, reward, terminated, truncated), the reward terms
     (name -> (E,)) and the failure causes."""
-    failures = [e.sim.advance(e.cfg.sim.max_correction_rad * np.clip(a, -1.0, 1.0)) for e, a in zip(envs, actions)]
+    first = envs[0]
+    corrections = first.cfg.sim.max_correction_rad * np.clip(actions, -1.0, 1.0)
+    failures = [e.sim.advance(c) for e, c in zip(envs, corrections)]
     for e in envs:
         # mj_step leaves kinematics of the previous substep; recompute for this state's features.
         mujoco.mj_kinematics(e.sim.model, e.sim.data)
         mujoco.mj_comPos(e.sim.model, e.sim.data)
-    first = envs[0]
     f = R.features([e.sim.data for e in envs], first.ee_ids)
     ref = R.Features.from_rows(np.stack([e.reference.row(e.sim.phase) for e in envs]))
     t = R.terms(f, ref, np.array([e.sim.last_torque_sum for e in envs]), first.torque_norm, first.cfg.reward)
     terminated = np.array([fl in _TERMINAL for fl in failures])
     truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
     reward = np.where(terminated, 0.0, t["total"])
-    obs = np.stack([e.sim.observe(e._obs) for e in envs])
+    obs = np.empty((len(envs), first.sim.obs_size))
+    for e, o in zip(envs, obs):
+        e.sim.observe(o)
     return obs, reward, terminated, truncated, t, failures
 
 

@@ -431,12 +431,34 @@ class GaitEvents:
         cfg, dt = self.cfg, self.dt
         n = sens.shape[0]
         m = n // sub
-        if _native.quiet_block(sens, state, sub, self._nq, self._nv, first_step * dt, dt, cfg.contact_threshold_n,
-                               self.in_contact["r"], self.in_contact["l"], cfg.max_speed, cfg.min_pelvis_height_m):
-            i = self._stall(first_step, m, sub, period_s, self._last_strike())  # the only event such a block can hold
-            return ("", 0.0, m) if i is None else ("stalled", (first_step + (i + 1) * sub) * dt, i)
-        ends = state[sub - 1::sub]
+        other, changes = _native.scan_block(sens, state, sub, self._nq, self._nv, first_step * dt, dt,
+                                            cfg.contact_threshold_n, self.in_contact["r"], self.in_contact["l"],
+                                            cfg.max_speed, cfg.min_pelvis_height_m)
+        last_before = self._last_strike()
+        for k, foot, loaded in changes:  # heel strikes (after a long enough swing) and toe-offs
+            side, t = "rl"[foot], (first_step + 1 + k) * dt
+            if not loaded:
+                self.last_off_s[side] = t
+            elif self.last_off_s[side] >= 0 and t - self.last_off_s[side] >= cfg.min_swing_s:
+                self.heel_strikes_s[side].append(t)
+            self.in_contact[side] = bool(loaded)
         candidates = []  # (interval, priority, failure, time)
+        if other:  # the rest only where something may have happened
+            self._failures(sens, state, first_step, sub, candidates)
+        i = self._stall(first_step, m, sub, period_s, last_before)
+        if i is not None:
+            candidates.append((i, 3, "stalled", (first_step + (i + 1) * sub) * dt))
+        if not candidates:
+            return "", 0.0, m
+        i, _, what, t = min(candidates)
+        return what, t, i
+
+    def _failures(self, sens: np.ndarray, state: np.ndarray, first_step: int, sub: int, candidates: list) -> None:
+        """Divergence, falls and leg collisions in the block, as (interval, priority, failure, time)."""
+        cfg, dt = self.cfg, self.dt
+        n = sens.shape[0]
+        m = n // sub
+        ends = state[sub - 1::sub]
         x = ends[:, self._qv]
         if (not math.isfinite(float(x.sum())) or np.abs(ends[:, self._v]).max() > cfg.max_speed
                 or state[-1, 0] < (first_step + n - 0.5) * dt):
@@ -446,21 +468,6 @@ class GaitEvents:
             bad |= back.reshape(m, sub).any(axis=1)
             i = int(np.flatnonzero(bad)[0])
             candidates.append((i, 0, "diverged", (first_step + (i + 1) * sub) * dt))
-        last_before = self._last_strike()
-        on = sens[:, _SENS_VERTICAL] < -cfg.contact_threshold_n  # (n x 2): right, left
-        counts = on.sum(axis=0).tolist()
-        for col, side in enumerate(("r", "l")):
-            if counts[col] == (n if self.in_contact[side] else 0):
-                continue  # no change of contact within the block
-            states = np.concatenate([[self.in_contact[side]], on[:, col]])
-            for k in np.flatnonzero(states[1:] != states[:-1]).tolist():
-                t = (first_step + 1 + k) * dt
-                if states[k + 1]:
-                    if self.last_off_s[side] >= 0 and t - self.last_off_s[side] >= cfg.min_swing_s:
-                        self.heel_strikes_s[side].append(t)
-                else:
-                    self.last_off_s[side] = t
-            self.in_contact[side] = bool(states[-1])
         if sens[:, _SENS_FALL_START:].any():
             bad = np.flatnonzero(sens[:, _SENS_FALL].max(axis=1) > 0)
             legs = np.flatnonzero(sens[:, _SENS_LEGS] > 0)
@@ -472,13 +479,6 @@ class GaitEvents:
         if low.any():
             i = int(np.flatnonzero(low)[0])
             candidates.append((i, 2, "fall", (first_step + (i + 1) * sub) * dt))
-        i = self._stall(first_step, m, sub, period_s, last_before)
-        if i is not None:
-            candidates.append((i, 3, "stalled", (first_step + (i + 1) * sub) * dt))
-        if not candidates:
-            return "", 0.0, m
-        i, _, what, t = min(candidates)
-        return what, t, i
 
     def _last_strike(self) -> float:
         return self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
