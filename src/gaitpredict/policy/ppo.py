@@ -14,6 +14,7 @@ import os
 import platform
 import time
 from dataclasses import dataclass, field
+from multiprocessing import connection as mp_connection
 from pathlib import Path
 
 import numpy as np
@@ -113,9 +114,10 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, groups: i
 
 
 class VecEnv:
-    """Environments spread over worker processes, each worker's in ``groups`` groups stepped
-    asynchronously: while the workers step one group, the trainer chooses the next group's
-    actions (the workers never wait for inference, only for the PPO update)."""
+    """Environments spread over worker processes, each worker's in ``groups`` groups. A unit (one
+    worker's group) is stepped as soon as its actions arrive, and its results are taken as soon as
+    they are back: the workers step their other groups while the trainer chooses actions, and no
+    worker waits for another."""
 
     def __init__(self, cfg: PPOConfig, seed_seq: np.random.SeedSequence):
         ctx = mp.get_context("spawn")
@@ -131,23 +133,26 @@ class VecEnv:
         self.obs = np.concatenate([r.recv() for r in self.remotes])
         self.n = self.obs.shape[0]
         k = cfg.envs_per_worker
-        # global indices of group g: that group's environments in every worker
-        self.groups = [np.concatenate([w * k + part for w in range(cfg.n_workers)])
-                       for part in np.array_split(np.arange(k), groups)]
+        #: (worker, group) of every unit, and its environments' global indices
+        self.units = [(w, g) for w in range(cfg.n_workers) for g in range(groups)]
+        self.index = [w * k + part for w, part in ((w, np.array_split(np.arange(k), groups)[g]) for w, g in self.units)]
+        self._pending: list[list[int]] = [[] for _ in self.remotes]  # units sent to each worker, oldest first
 
-    def send(self, g: int, actions: np.ndarray) -> None:
-        """Step group ``g`` with ``actions`` (rows in ``groups[g]`` order); returns at once."""
-        k = actions.shape[0] // len(self.remotes)
-        for i, r in enumerate(self.remotes):
-            r.send(("step", g, actions[i * k:(i + 1) * k]))
+    def send(self, u: int, actions: np.ndarray) -> None:
+        """Step unit ``u`` with ``actions`` (one row per environment of the unit); returns at once."""
+        w, g = self.units[u]
+        self.remotes[w].send(("step", g, actions))
+        self._pending[w].append(u)
 
-    def recv(self, g: int):
-        """Results of group ``g``'s last step: obs (after any reset), reward, terminated, truncated,
-        final obs of ended episodes, and (length_s, cycles) of each ended episode."""
-        parts = [r.recv() for r in self.remotes]
-        out = [np.concatenate([p[j] for p in parts]) for j in range(5)]
-        self.obs[self.groups[g]] = out[0]
-        return (*out, [x for p in parts for x in p[5]])
+    def recv_any(self):
+        """The next results to come back: unit, then its obs (after any reset), reward, terminated,
+        truncated, final obs of ended episodes, and (length_s, cycles) of each ended episode."""
+        ready = mp_connection.wait([r for r, p in zip(self.remotes, self._pending) if p])
+        w = self.remotes.index(ready[0])
+        u = self._pending[w].pop(0)
+        o, *rest = self.remotes[w].recv()
+        self.obs[self.index[u]] = o
+        return (u, o, *rest)
 
     def close(self):
         for r in self.remotes:
@@ -196,11 +201,13 @@ class RunningNorm:
 
 
 class _Batch:
-    """One iteration's samples, (T x n_env [x dim]) each; obs normalised as the networks saw them."""
+    """One iteration's samples, (T x n_env [x dim]) each: obs as observed and normalised as the
+    networks saw them."""
 
     def __init__(self, T: int, n: int, n_obs: int, n_act: int):
         self.T = T
         self.obs = np.zeros((T, n, n_obs), np.float32)
+        self.raw_obs = np.zeros((T, n, n_obs))
         self.act = np.zeros((T, n, n_act))
         self.logp, self.rew, self.val = np.zeros((T, n)), np.zeros((T, n)), np.zeros((T, n))
         self.done = np.zeros((T, n), bool)
@@ -301,48 +308,60 @@ class Trainer:
         (self.run_dir / "run.json").write_text(json.dumps(info, indent=1))
 
     def _collect(self, envs: VecEnv, b: _Batch, std: float, ep_return: np.ndarray, episodes: dict) -> None:
-        """Fill ``b`` with ``b.T`` steps of every environment. Each group's actions are sent as soon
-        as its previous step comes back, so the workers step the other groups meanwhile."""
-        torch, cfg, idx = self.torch, self.cfg, envs.groups
+        """Fill ``b`` with ``b.T`` steps of every environment, each unit of environments stepped
+        again as soon as its results are back. The batch does not depend on the order in which
+        units come back: the observation statistics are frozen during collection (updated after),
+        the exploration noise is drawn up front, and episodes are logged in step order."""
+        torch, cfg, T = self.torch, self.cfg, b.T
+        mean, inv_std = self.norm.mean.copy(), 1.0 / self.norm.std
+        noise = self.rng.standard_normal(b.act.shape)
+        ended_log = []  # (step, env, return, length_s, cycles)
 
-        def act(g: int, t: int) -> None:
-            obs = envs.obs[idx[g]]
-            self.norm.update(obs)
-            x = np.clip((obs - self.norm.mean) / self.norm.std, -10, 10).astype(np.float32)
+        def act(u: int, t: int) -> None:
+            i = envs.index[u]
+            b.raw_obs[t, i] = envs.obs[i]
+            x = np.clip((envs.obs[i] - mean) * inv_std, -10, 10).astype(np.float32)
             with torch.no_grad():
                 xt = torch.from_numpy(x)
                 mu = self.actor(xt).numpy()
-                b.val[t, idx[g]] = self.critic(xt).numpy()[:, 0]
-            a = mu + std * self.rng.standard_normal(mu.shape)
-            b.obs[t, idx[g]], b.act[t, idx[g]] = x, a
-            b.logp[t, idx[g]] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
-            envs.send(g, a)
+                b.val[t, i] = self.critic(xt).numpy()[:, 0]
+            a = mu + std * noise[t, i]
+            b.obs[t, i], b.act[t, i] = x, a
+            b.logp[t, i] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
+            envs.send(u, a)
 
-        def collect(g: int, t: int) -> None:
-            _, r, term, trunc, final, infos = envs.recv(g)
+        def collect(u: int, t: int, r, term, trunc, final, infos) -> None:
+            i = envs.index[u]
             if trunc.any():  # bootstrap truncated episodes with the value of their last state
-                xf = torch.as_tensor(np.clip((final[trunc] - self.norm.mean) / self.norm.std, -10, 10),
-                                     dtype=torch.float32)
+                xf = torch.as_tensor(np.clip((final[trunc] - mean) * inv_std, -10, 10), dtype=torch.float32)
                 with torch.no_grad():
                     r = r.copy()
                     r[trunc] += cfg.gamma * self.critic(xf).numpy()[:, 0]
             ended = term | trunc
-            b.rew[t, idx[g]], b.done[t, idx[g]] = r, ended
-            ret = ep_return[idx[g]] + r
-            episodes["return"].extend(ret[ended].tolist())
+            b.rew[t, i], b.done[t, i] = r, ended
+            ret = ep_return[i] + r
+            for j, info in zip(np.flatnonzero(ended), infos):
+                ended_log.append((t, int(i[j]), float(ret[j]), *info))
             ret[ended] = 0.0
-            ep_return[idx[g]] = ret
-            for length, cycles in infos:
-                episodes["length_s"].append(length)
-                episodes["cycles"].append(cycles)
+            ep_return[i] = ret
 
-        for g in range(len(idx)):
-            act(g, 0)
-        for t in range(b.T):
-            for g in range(len(idx)):
-                collect(g, t)
-                if t + 1 < b.T:
-                    act(g, t + 1)
+        steps = [0] * len(envs.units)
+        for u in range(len(envs.units)):
+            act(u, 0)
+        running = len(envs.units)
+        while running:
+            u, _, r, term, trunc, final, infos = envs.recv_any()
+            collect(u, steps[u], r, term, trunc, final, infos)
+            steps[u] += 1
+            if steps[u] < T:
+                act(u, steps[u])
+            else:
+                running -= 1
+        self.norm.update(b.raw_obs.reshape(-1, b.raw_obs.shape[-1]))
+        for _, _, ret, length, cycles in sorted(ended_log):
+            episodes["return"].append(ret)
+            episodes["length_s"].append(length)
+            episodes["cycles"].append(cycles)
 
     # the loop ------------------------------------------------------------------------------------
     def train(self, *, resume: bool = False) -> NumpyPolicy:
