@@ -80,7 +80,6 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
 
 
 def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, groups: int, seed_seq: np.random.SeedSequence):
-    os.environ["OMP_NUM_THREADS"] = "1"
     from gaitpredict.policy.env import step_envs
 
     envs = make_envs(task, clips, cfg, n_env)
@@ -113,6 +112,9 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, groups: i
         remote.send((o, rew, term, trunc, final, ep_info))
 
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 class VecEnv:
     """Environments spread over worker processes, each worker's in ``groups`` groups. A unit (one
     worker's group) is stepped as soon as its actions arrive, and its results are taken as soon as
@@ -123,19 +125,29 @@ class VecEnv:
         ctx = mp.get_context("spawn")
         self.remotes, self.procs = [], []
         groups = min(cfg.env_groups, cfg.envs_per_worker)
-        for child_seq in seed_seq.spawn(cfg.n_workers):
-            parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker, groups,
-                                                  child_seq), daemon=True)
-            p.start()
-            self.remotes.append(parent)
-            self.procs.append(p)
+        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))  # single-threaded workers (read at their imports)
+        try:
+            for child_seq in seed_seq.spawn(cfg.n_workers):
+                parent, child = ctx.Pipe()
+                p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker, groups,
+                                                      child_seq), daemon=True)
+                p.start()
+                self.remotes.append(parent)
+                self.procs.append(p)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         self.obs = np.concatenate([r.recv() for r in self.remotes])
         self.n = self.obs.shape[0]
         k = cfg.envs_per_worker
         #: (worker, group) of every unit, and its environments' global indices
         self.units = [(w, g) for w in range(cfg.n_workers) for g in range(groups)]
-        self.index = [w * k + part for w, part in ((w, np.array_split(np.arange(k), groups)[g]) for w, g in self.units)]
+        bounds = np.cumsum([0] + [len(p) for p in np.array_split(np.arange(k), groups)])
+        self.index = [slice(w * k + bounds[g], w * k + bounds[g + 1]) for w, g in self.units]
         self._pending: list[list[int]] = [[] for _ in self.remotes]  # units sent to each worker, oldest first
 
     def send(self, u: int, actions: np.ndarray) -> None:
@@ -176,6 +188,21 @@ def _mlp(torch, sizes, out_scale):
         if i < len(sizes) - 2:
             layers.append(torch.nn.Tanh())
     return torch.nn.Sequential(*layers)
+
+
+def _numpy_layers(net) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(W (in x out), b) of every Linear layer of a tanh MLP, as float32 arrays."""
+    return [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in net
+            if m.__class__.__name__ == "Linear"]
+
+
+def _forward(layers, x: np.ndarray) -> np.ndarray:
+    """The MLP of ``_mlp`` on float32 rows, in numpy."""
+    for k, (W, b) in enumerate(layers):
+        x = x @ W + b
+        if k < len(layers) - 1:
+            np.tanh(x, out=x)
+    return x
 
 
 class RunningNorm:
@@ -312,19 +339,18 @@ class Trainer:
         again as soon as its results are back. The batch does not depend on the order in which
         units come back: the observation statistics are frozen during collection (updated after),
         the exploration noise is drawn up front, and episodes are logged in step order."""
-        torch, cfg, T = self.torch, self.cfg, b.T
+        cfg, T = self.cfg, b.T
         mean, inv_std = self.norm.mean.copy(), 1.0 / self.norm.std
         noise = self.rng.standard_normal(b.act.shape)
+        actor, critic = _numpy_layers(self.actor), _numpy_layers(self.critic)  # inference without torch's overhead
         ended_log = []  # (step, env, return, length_s, cycles)
 
         def act(u: int, t: int) -> None:
             i = envs.index[u]
             b.raw_obs[t, i] = envs.obs[i]
             x = np.clip((envs.obs[i] - mean) * inv_std, -10, 10).astype(np.float32)
-            with torch.no_grad():
-                xt = torch.from_numpy(x)
-                mu = self.actor(xt).numpy()
-                b.val[t, i] = self.critic(xt).numpy()[:, 0]
+            mu = _forward(actor, x)
+            b.val[t, i] = _forward(critic, x)[:, 0]
             a = mu + std * noise[t, i]
             b.obs[t, i], b.act[t, i] = x, a
             b.logp[t, i] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
@@ -333,15 +359,14 @@ class Trainer:
         def collect(u: int, t: int, r, term, trunc, final, infos) -> None:
             i = envs.index[u]
             if trunc.any():  # bootstrap truncated episodes with the value of their last state
-                xf = torch.as_tensor(np.clip((final[trunc] - mean) * inv_std, -10, 10), dtype=torch.float32)
-                with torch.no_grad():
-                    r = r.copy()
-                    r[trunc] += cfg.gamma * self.critic(xf).numpy()[:, 0]
+                xf = np.clip((final[trunc] - mean) * inv_std, -10, 10).astype(np.float32)
+                r = r.copy()
+                r[trunc] += cfg.gamma * _forward(critic, xf)[:, 0]
             ended = term | trunc
             b.rew[t, i], b.done[t, i] = r, ended
             ret = ep_return[i] + r
             for j, info in zip(np.flatnonzero(ended), infos):
-                ended_log.append((t, int(i[j]), float(ret[j]), *info))
+                ended_log.append((t, i.start + int(j), float(ret[j]), *info))
             ret[ended] = 0.0
             ep_return[i] = ret
 
