@@ -39,8 +39,8 @@ class PPOConfig:
     envs_per_worker: int = 16
     #: Policy steps per environment per iteration (batch = n_workers * envs_per_worker * this).
     rollout_steps: int = 128
-    #: Each worker's environments in this many groups, stepped while the next group's actions are
-    #: chosen (1: lockstep).
+    #: Each worker's environments in this many groups: a worker steps one group while the trainer
+    #: chooses the next actions of another (1: each worker waits for its next actions).
     env_groups: int = 2
     gamma: float = 0.95
     gae_lambda: float = 0.95
@@ -238,6 +238,7 @@ class _Batch:
         self.act = np.zeros((T, n, n_act))
         self.logp, self.rew, self.val = np.zeros((T, n)), np.zeros((T, n)), np.zeros((T, n))
         self.done = np.zeros((T, n), bool)
+        self.last_val = np.zeros(n)  # value of the state after the last step (GAE bootstrap)
 
 
 class Trainer:
@@ -382,6 +383,7 @@ class Trainer:
                 act(u, steps[u])
             else:
                 running -= 1
+        b.last_val[:] = _forward(critic, np.clip((envs.obs - mean) * inv_std, -10, 10).astype(np.float32))[:, 0]
         self.norm.update(b.raw_obs.reshape(-1, b.raw_obs.shape[-1]))
         for _, _, ret, length, cycles in sorted(ended_log):
             episodes["return"].append(ret)
@@ -423,7 +425,6 @@ class Trainer:
         n, T = envs.n, cfg.rollout_steps
         ep_return = np.zeros(n)
         episodes = {"return": [], "length_s": [], "cycles": []}  # of every ended episode
-        recent_returns, recent_len, recent_cycles = episodes["return"], episodes["length_s"], episodes["cycles"]
         last_ckpt = time.perf_counter()
         try:
             while self.steps < cfg.total_steps:
@@ -435,14 +436,10 @@ class Trainer:
                 self._collect(envs, batch, std, ep_return, episodes)
                 t_collect = time.perf_counter() - t_iter
                 # GAE
-                with torch.no_grad():
-                    xl = torch.as_tensor(np.clip((envs.obs - self.norm.mean) / self.norm.std, -10, 10),
-                                         dtype=torch.float32)
-                    last_v = self.critic(xl).numpy()[:, 0]
                 adv = np.zeros((T, n))
                 gae = np.zeros(n)
                 for t in reversed(range(T)):
-                    nv = last_v if t == T - 1 else batch.val[t + 1]
+                    nv = batch.last_val if t == T - 1 else batch.val[t + 1]
                     nonterm = 1.0 - batch.done[t]
                     delta = batch.rew[t] + cfg.gamma * nv * nonterm - batch.val[t]
                     gae = delta + cfg.gamma * cfg.gae_lambda * nonterm * gae
@@ -486,9 +483,8 @@ class Trainer:
                 self.wall_s += dt_iter
                 self.steps += B
                 self.iteration += 1
-                mean_ret = float(np.mean(recent_returns[-100:])) if recent_returns else float("nan")
-                mean_len = float(np.mean(recent_len[-100:])) if recent_len else float("nan")
-                mean_cyc = float(np.mean(recent_cycles[-100:])) if recent_cycles else float("nan")
+                mean_ret, mean_len, mean_cyc = (float(np.mean(episodes[k][-100:])) if episodes[k] else float("nan")
+                                                for k in ("return", "length_s", "cycles"))
                 writer.writerow([self.steps, self.iteration, round(self.wall_s, 2), round(B / dt_iter, 1),
                                  round(mean_ret, 4), round(mean_len, 3), round(mean_cyc, 3), round(np.mean(pls), 5),
                                  round(np.mean(vls), 5), round(np.mean(kls), 6), round(np.mean(clipfracs), 4),
