@@ -126,11 +126,11 @@ def test_fine_tune_chain_is_recorded_with_its_commands(tmp_path):
     assert "init_from" not in chain[0]["command"] and chain[0]["samples"] == 1024
 
 
-def test_training_is_reproducible_whatever_order_units_come_back(tmp_path):
-    """Two workers x two groups come back in whatever order the machine makes; the same seed still
+def test_training_is_reproducible_with_several_workers(tmp_path):
+    """Two workers finish their steps in whatever order the machine makes; the same seed still
     gives the same policy."""
     cfg = PPOConfig(task="toy", total_steps=4096, n_workers=2, envs_per_worker=8, rollout_steps=128, minibatch=256,
-                    hidden=(16, 16), checkpoint_every_s=1e9, env_groups=2)
+                    hidden=(16, 16), checkpoint_every_s=1e9)
     a = Trainer(cfg, tmp_path / "a", progress=False).train()
     b = Trainer(cfg, tmp_path / "b", progress=False).train()
     for wa, wb in zip(a.weights + a.biases + (a.obs_mean, a.obs_std), b.weights + b.biases + (b.obs_mean, b.obs_std)):

@@ -14,7 +14,6 @@ import os
 import platform
 import time
 from dataclasses import dataclass, field
-from multiprocessing import connection as mp_connection
 from pathlib import Path
 
 import numpy as np
@@ -39,9 +38,6 @@ class PPOConfig:
     envs_per_worker: int = 16
     #: Policy steps per environment per iteration (batch = n_workers * envs_per_worker * this).
     rollout_steps: int = 128
-    #: Each worker's environments in this many groups: a worker steps one group while the trainer
-    #: chooses the next actions of another (1: each worker waits for its next actions).
-    env_groups: int = 2
     gamma: float = 0.95
     gae_lambda: float = 0.95
     clip: float = 0.2
@@ -79,59 +75,97 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
     return [ImitationEnv(curves, cfg) for _ in range(n_env)]
 
 
-def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, groups: int, seed_seq: np.random.SeedSequence):
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class Rollouts:
+    """Samples of ``T`` steps of ``n`` environments, (T x n [x dim]) each: the observation as
+    observed and normalised as the networks saw it, action, its log-probability, value, reward
+    (truncated episodes bootstrapped), episode end; the value after the last step; and every ended
+    episode as (step, environment, return, length_s, cycles)."""
+
+    def __init__(self, T: int, n: int, n_obs: int, n_act: int):
+        self.raw_obs = np.zeros((T, n, n_obs))
+        self.obs = np.zeros((T, n, n_obs), np.float32)
+        self.act = np.zeros((T, n, n_act))
+        self.logp, self.val, self.rew = np.zeros((T, n)), np.zeros((T, n)), np.zeros((T, n))
+        self.done = np.zeros((T, n), bool)
+        self.last_val = np.zeros(n)
+        self.episodes: list[tuple] = []
+
+    @staticmethod
+    def concatenate(parts: list[Rollouts]) -> Rollouts:
+        """Parts side by side (environments of the second after the first's, ...)."""
+        out = Rollouts.__new__(Rollouts)
+        for k in ("raw_obs", "obs", "act", "logp", "val", "rew", "done"):
+            setattr(out, k, np.concatenate([getattr(p, k) for p in parts], axis=1))
+        out.last_val = np.concatenate([p.last_val for p in parts])
+        offsets = np.cumsum([0] + [p.last_val.shape[0] for p in parts])
+        out.episodes = sorted((t, int(i + off), *rest) for p, off in zip(parts, offsets) for t, i, *rest in p.episodes)
+        return out
+
+
+def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, gamma: float, seed_seq: np.random.SeedSequence):
+    """Steps its environments with the policy it is sent, ``T`` steps at a time: the policy runs
+    here, so a worker never waits for the trainer while it collects."""
     from gaitpredict.policy.env import step_envs
 
     envs = make_envs(task, clips, cfg, n_env)
     seeds = seed_seq.generate_state(n_env)
     obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(envs, seeds)])
-    remote.send(obs)
-    parts = np.array_split(np.arange(n_env), groups)
+    ep_return = np.zeros(n_env)
+    remote.send(obs.shape[1])
     while True:
-        cmd, g, data = remote.recv()
+        cmd, job = remote.recv()
         if cmd == "close":
             remote.close()
             return
-        group = [envs[i] for i in parts[g]]
-        n = len(group)
-        o = np.empty((n, obs.shape[1]))
-        rew, term, trunc = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
-        final = np.zeros_like(o)
-        ep_info = []
-        if task == "imitation":
-            o[:], rew[:], term[:], trunc[:], _, _ = step_envs(group, data)
-        else:
-            for i, e in enumerate(group):
-                o[i], rew[i], term[i], trunc[i], _ = e.step(data[i])
-        for i, e in enumerate(group):
-            if term[i] or trunc[i]:
-                final[i] = o[i]
-                sim = getattr(e, "sim", None)
-                ep_info.append((sim.steps * sim.dt, sim.tracker.cycles_completed) if sim else (e.t, 0))
-                o[i] = e.reset()[0]
-        remote.send((o, rew, term, trunc, final, ep_info))
+        T, mean, inv_std, std, actor, critic, seed = job
+        rng = np.random.default_rng(seed)
+        out = Rollouts(T, n_env, obs.shape[1], envs[0].action_space.shape[0])
 
-
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+        for t in range(T):
+            x = _normalise(obs, mean, inv_std)
+            mu = _forward(actor, x)
+            a = mu + std * rng.standard_normal(mu.shape)
+            out.raw_obs[t], out.obs[t], out.act[t], out.val[t] = obs, x, a, _forward(critic, x)[:, 0]
+            out.logp[t] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
+            if task == "imitation":
+                obs, rew, term, trunc, _, _ = step_envs(envs, a)
+            else:
+                steps = [e.step(ai) for e, ai in zip(envs, a)]
+                obs = np.stack([st[0] for st in steps])
+                rew, term, trunc = (np.array([st[k] for st in steps]) for k in (1, 2, 3))
+            if trunc.any():  # bootstrap truncated episodes with the value of their last state
+                rew = rew.copy()
+                rew[trunc] += gamma * _forward(critic, _normalise(obs[trunc], mean, inv_std))[:, 0]
+            ended = term | trunc
+            out.rew[t], out.done[t] = rew, ended
+            ep_return += rew
+            for i in np.flatnonzero(ended):
+                sim = getattr(envs[i], "sim", None)
+                info = (sim.steps * sim.dt, sim.tracker.cycles_completed) if sim else (envs[i].t, 0)
+                out.episodes.append((t, int(i), float(ep_return[i]), *info))
+                ep_return[i] = 0.0
+                obs[i] = envs[i].reset()[0]
+        out.last_val[:] = _forward(critic, _normalise(obs, mean, inv_std))[:, 0]
+        remote.send(out)
 
 
 class VecEnv:
-    """Environments spread over worker processes, each worker's in ``groups`` groups. A unit (one
-    worker's group) is stepped as soon as its actions arrive, and its results are taken as soon as
-    they are back: the workers step their other groups while the trainer chooses actions, and no
-    worker waits for another."""
+    """Environments spread over worker processes, each running the policy on its own: one message
+    each way per iteration."""
 
     def __init__(self, cfg: PPOConfig, seed_seq: np.random.SeedSequence):
         ctx = mp.get_context("spawn")
         self.remotes, self.procs = [], []
-        groups = min(cfg.env_groups, cfg.envs_per_worker)
         saved = {k: os.environ.get(k) for k in _THREAD_VARS}
         os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))  # single-threaded workers (read at their imports)
         try:
             for child_seq in seed_seq.spawn(cfg.n_workers):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker, groups,
-                                                      child_seq), daemon=True)
+                p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker,
+                                                      cfg.gamma, child_seq), daemon=True)
                 p.start()
                 self.remotes.append(parent)
                 self.procs.append(p)
@@ -141,35 +175,20 @@ class VecEnv:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-        self.obs = np.concatenate([r.recv() for r in self.remotes])
-        self.n = self.obs.shape[0]
-        k = cfg.envs_per_worker
-        #: (worker, group) of every unit, and its environments' global indices
-        self.units = [(w, g) for w in range(cfg.n_workers) for g in range(groups)]
-        bounds = np.cumsum([0] + [len(p) for p in np.array_split(np.arange(k), groups)])
-        self.index = [slice(w * k + bounds[g], w * k + bounds[g + 1]) for w, g in self.units]
-        self._pending: list[list[int]] = [[] for _ in self.remotes]  # units sent to each worker, oldest first
+        self.n_obs = [r.recv() for r in self.remotes][0]
+        self.n = cfg.n_workers * cfg.envs_per_worker
 
-    def send(self, u: int, actions: np.ndarray) -> None:
-        """Step unit ``u`` with ``actions`` (one row per environment of the unit); returns at once."""
-        w, g = self.units[u]
-        self.remotes[w].send(("step", g, actions))
-        self._pending[w].append(u)
-
-    def recv_any(self):
-        """The next results to come back: unit, then its obs (after any reset), reward, terminated,
-        truncated, final obs of ended episodes, and (length_s, cycles) of each ended episode."""
-        ready = mp_connection.wait([r for r, p in zip(self.remotes, self._pending) if p])
-        w = self.remotes.index(ready[0])
-        u = self._pending[w].pop(0)
-        o, *rest = self.remotes[w].recv()
-        self.obs[self.index[u]] = o
-        return (u, o, *rest)
+    def collect(self, T: int, mean, inv_std, std: float, actor, critic, seeds) -> Rollouts:
+        """``T`` steps of every environment with the policy (actor, critic layers) on observations
+        normalised by (mean, inv_std), noise std ``std``, one seed per worker."""
+        for r, seed in zip(self.remotes, seeds):
+            r.send(("collect", (T, mean, inv_std, std, actor, critic, seed)))
+        return Rollouts.concatenate([r.recv() for r in self.remotes])
 
     def close(self):
         for r in self.remotes:
             try:
-                r.send(("close", 0, None))
+                r.send(("close", None))
             except (BrokenPipeError, OSError):
                 pass
         for p in self.procs:
@@ -194,6 +213,11 @@ def _numpy_layers(net) -> list[tuple[np.ndarray, np.ndarray]]:
     """(W (in x out), b) of every Linear layer of a tanh MLP, as float32 arrays."""
     return [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in net
             if m.__class__.__name__ == "Linear"]
+
+
+def _normalise(obs: np.ndarray, mean: np.ndarray, inv_std: np.ndarray) -> np.ndarray:
+    """Observations as the networks see them (float32, clipped at 10 standard deviations)."""
+    return np.clip((obs - mean) * inv_std, -10, 10).astype(np.float32)
 
 
 def _forward(layers, x: np.ndarray) -> np.ndarray:
@@ -225,20 +249,6 @@ class RunningNorm:
 
 
 # -- training ---------------------------------------------------------------------------------
-
-
-class _Batch:
-    """One iteration's samples, (T x n_env [x dim]) each: obs as observed and normalised as the
-    networks saw them."""
-
-    def __init__(self, T: int, n: int, n_obs: int, n_act: int):
-        self.T = T
-        self.obs = np.zeros((T, n, n_obs), np.float32)
-        self.raw_obs = np.zeros((T, n, n_obs))
-        self.act = np.zeros((T, n, n_act))
-        self.logp, self.rew, self.val = np.zeros((T, n)), np.zeros((T, n)), np.zeros((T, n))
-        self.done = np.zeros((T, n), bool)
-        self.last_val = np.zeros(n)  # value of the state after the last step (GAE bootstrap)
 
 
 class Trainer:
@@ -335,60 +345,16 @@ class Trainer:
                 "versions": {"torch": torch.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}}
         (self.run_dir / "run.json").write_text(json.dumps(info, indent=1))
 
-    def _collect(self, envs: VecEnv, b: _Batch, std: float, ep_return: np.ndarray, episodes: dict) -> None:
-        """Fill ``b`` with ``b.T`` steps of every environment, each unit of environments stepped
-        again as soon as its results are back. The batch does not depend on the order in which
-        units come back: the observation statistics are frozen during collection (updated after),
-        the exploration noise is drawn up front, and episodes are logged in step order."""
-        cfg, T = self.cfg, b.T
+    def _collect(self, envs: VecEnv, std: float) -> Rollouts:
+        """One iteration's samples: the workers run the current networks on observations normalised
+        by the statistics so far (updated after, with every observation of the iteration), with
+        noise from seeds drawn here (so the samples do not depend on the workers' timing)."""
         mean, inv_std = self.norm.mean.copy(), 1.0 / self.norm.std
-        noise = self.rng.standard_normal(b.act.shape)
-        actor, critic = _numpy_layers(self.actor), _numpy_layers(self.critic)  # inference without torch's overhead
-        ended_log = []  # (step, env, return, length_s, cycles)
-
-        def act(u: int, t: int) -> None:
-            i = envs.index[u]
-            b.raw_obs[t, i] = envs.obs[i]
-            x = np.clip((envs.obs[i] - mean) * inv_std, -10, 10).astype(np.float32)
-            mu = _forward(actor, x)
-            b.val[t, i] = _forward(critic, x)[:, 0]
-            a = mu + std * noise[t, i]
-            b.obs[t, i], b.act[t, i] = x, a
-            b.logp[t, i] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
-            envs.send(u, a)
-
-        def collect(u: int, t: int, r, term, trunc, final, infos) -> None:
-            i = envs.index[u]
-            if trunc.any():  # bootstrap truncated episodes with the value of their last state
-                xf = np.clip((final[trunc] - mean) * inv_std, -10, 10).astype(np.float32)
-                r = r.copy()
-                r[trunc] += cfg.gamma * _forward(critic, xf)[:, 0]
-            ended = term | trunc
-            b.rew[t, i], b.done[t, i] = r, ended
-            ret = ep_return[i] + r
-            for j, info in zip(np.flatnonzero(ended), infos):
-                ended_log.append((t, i.start + int(j), float(ret[j]), *info))
-            ret[ended] = 0.0
-            ep_return[i] = ret
-
-        steps = [0] * len(envs.units)
-        for u in range(len(envs.units)):
-            act(u, 0)
-        running = len(envs.units)
-        while running:
-            u, _, r, term, trunc, final, infos = envs.recv_any()
-            collect(u, steps[u], r, term, trunc, final, infos)
-            steps[u] += 1
-            if steps[u] < T:
-                act(u, steps[u])
-            else:
-                running -= 1
-        b.last_val[:] = _forward(critic, np.clip((envs.obs - mean) * inv_std, -10, 10).astype(np.float32))[:, 0]
-        self.norm.update(b.raw_obs.reshape(-1, b.raw_obs.shape[-1]))
-        for _, _, ret, length, cycles in sorted(ended_log):
-            episodes["return"].append(ret)
-            episodes["length_s"].append(length)
-            episodes["cycles"].append(cycles)
+        seeds = self.rng.integers(2**63, size=len(envs.remotes))
+        out = envs.collect(self.cfg.rollout_steps, mean, inv_std, std, _numpy_layers(self.actor),
+                           _numpy_layers(self.critic), seeds)
+        self.norm.update(out.raw_obs.reshape(-1, out.raw_obs.shape[-1]))
+        return out
 
     # the loop ------------------------------------------------------------------------------------
     def train(self, *, resume: bool = False) -> NumpyPolicy:
@@ -423,7 +389,6 @@ class Trainer:
         except ImportError:
             tb = None
         n, T = envs.n, cfg.rollout_steps
-        ep_return = np.zeros(n)
         episodes = {"return": [], "length_s": [], "cycles": []}  # of every ended episode
         last_ckpt = time.perf_counter()
         try:
@@ -432,8 +397,11 @@ class Trainer:
                 frac = min(self.steps / (cfg.anneal_steps or cfg.total_steps), 1.0)
                 self.log_std.data.fill_(cfg.log_std_init + frac * (cfg.log_std_final - cfg.log_std_init))
                 std = float(np.exp(self.log_std.item() if self.log_std.numel() == 1 else self.log_std[0].item()))
-                batch = _Batch(T, n, envs.obs.shape[1], self.n_act)
-                self._collect(envs, batch, std, ep_return, episodes)
+                batch = self._collect(envs, std)
+                for _, _, ret, length, cycles in batch.episodes:
+                    episodes["return"].append(ret)
+                    episodes["length_s"].append(length)
+                    episodes["cycles"].append(cycles)
                 t_collect = time.perf_counter() - t_iter
                 # GAE
                 adv = np.zeros((T, n))
