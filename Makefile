@@ -19,12 +19,14 @@ $(BIN)/.installed: pyproject.toml requirements.lock src/gaitpredict/_native.c
 
 venv: $(BIN)/.installed
 
-# Offscreen rendering (EGL / OSMesa) and Chromium for the report's browser test.
+# A C compiler (src/gaitpredict/_native.c), offscreen rendering (EGL / OSMesa) and Chromium for
+# the report's browser test.
+SYSTEM_PACKAGES := gcc chromium libosmesa6 libegl1 libgl1-mesa-dri
 system-deps:
-	@if ! dpkg -s chromium libosmesa6 libegl1 libgl1-mesa-dri >/dev/null 2>&1; then \
+	@if ! dpkg -s $(SYSTEM_PACKAGES) >/dev/null 2>&1; then \
 	  if [ "$$(id -u)" = 0 ]; then \
-	    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium libosmesa6 libegl1 libgl1-mesa-dri; \
-	  else echo "system-deps: run as root (or sudo make system-deps) to install chromium libosmesa6 libegl1 libgl1-mesa-dri"; fi; \
+	    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q $(SYSTEM_PACKAGES); \
+	  else echo "system-deps: run as root (or sudo make system-deps) to install $(SYSTEM_PACKAGES)"; fi; \
 	fi
 
 demo: system-deps venv
