@@ -37,11 +37,12 @@ class NumpyPolicy:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Action(s) for obs (obs_size,) or (n x obs_size); unclipped. Float32 layers (as trained).
-        One observation goes through the compiled kernel (the same arithmetic up to the order of
-        float32 sums), a batch through numpy."""
+        One observation goes through the compiled kernel (the same layers, with float32 sums in
+        another order and a rational tanh: within 2e-5 of numpy's, tested), a batch through numpy."""
         if obs.ndim == 1:
             out = np.empty(self._sizes[-1])
-            _native.mlp(obs, self._mean, self._std, self._packed, self._sizes, out)
+            _native.mlp(np.ascontiguousarray(obs, dtype=np.float64), self._mean, self._std, self._packed, self._sizes,
+                        out)
             return out
         x = np.clip((obs - self.obs_mean) / self.obs_std, -10.0, 10.0).astype(np.float32)
         n = len(self.weights)

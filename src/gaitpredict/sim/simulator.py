@@ -434,7 +434,7 @@ class GaitEvents:
         other, changes = _native.scan_block(sens, state, sub, self._nq, self._nv, first_step * dt, dt,
                                             cfg.contact_threshold_n, self.in_contact["r"], self.in_contact["l"],
                                             cfg.max_speed, cfg.min_pelvis_height_m)
-        last_before = self._last_strike()
+        last_before = self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
         for k, foot, loaded in changes:  # heel strikes (after a long enough swing) and toe-offs
             side, t = "rl"[foot], (first_step + 1 + k) * dt
             if not loaded:
@@ -479,9 +479,6 @@ class GaitEvents:
         if low.any():
             i = int(np.flatnonzero(low)[0])
             candidates.append((i, 2, "fall", (first_step + (i + 1) * sub) * dt))
-
-    def _last_strike(self) -> float:
-        return self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
 
     def _stall(self, first_step: int, m: int, sub: int, period_s: float, last_before: float) -> int | None:
         """The first of ``m`` intervals from ``first_step`` that ends ``max_stall_strides`` (+1)
