@@ -3,7 +3,8 @@ limit, and the PPO update rate.
 
 Writes benchmarks/results/train.json. Run: .venv/bin/python benchmarks/train.py
 The physics limit is bare mj_step throughput of the model on 2 cores (two processes) divided by
-the physics steps per policy step.
+the physics steps per policy step, measured right before each iteration's collection and paired
+with it.
 """
 
 from __future__ import annotations
@@ -71,42 +72,60 @@ def environments_alone(seconds: float = 4.0) -> dict:
             "fraction_of_physics_limit": round(rate / limit, 3)}
 
 
-def collection(init_from: str) -> tuple[dict, PPOConfig]:
-    """Median policy steps/s of data collection, end to end, and PPO update samples/s."""
-    cfg = PPOConfig(total_steps=6 * 4096, n_workers=2, envs_per_worker=16, rollout_steps=128, checkpoint_every_s=1e9,
+def _bare(seconds: float) -> float:
+    return bare_steps_per_s(seconds=seconds)
+
+
+def collection(init_from: str, pool) -> tuple[dict, PPOConfig]:
+    """Data collection paired with the physics limit: before every iteration's collection (the
+    workers idle, waiting for it), bare mj_step runs for 1.5 s in two processes; each iteration's
+    fraction is its collection rate over the limit measured just before it (this shared machine's
+    speed drifts within minutes). Medians over the iterations after the first."""
+    cfg = PPOConfig(total_steps=13 * 4096, n_workers=2, envs_per_worker=16, rollout_steps=128, checkpoint_every_s=1e9,
                     init_from=init_from)
-    with tempfile.TemporaryDirectory() as tmp:
-        Trainer(cfg, Path(tmp), progress=False).train()
-        rows = list(csv.DictReader(open(Path(tmp) / "metrics.csv")))[1:]  # skip the first (process start-up)
     batch = cfg.n_workers * cfg.envs_per_worker * cfg.rollout_steps
+    sub = cfg.env.sim.control_substeps
+    paired = []  # (collection policy steps/s, physics limit policy steps/s)
+
+    class PairedTrainer(Trainer):
+        def _collect(self, envs, std):
+            limit = sum(pool.map(_bare, [1.5, 1.5])) / sub
+            t0 = time.perf_counter()
+            out = super()._collect(envs, std)
+            paired.append((batch / (time.perf_counter() - t0), limit))
+            return out
+
+    with tempfile.TemporaryDirectory() as tmp:
+        PairedTrainer(cfg, Path(tmp), progress=False).train()
+        rows = list(csv.DictReader(open(Path(tmp) / "metrics.csv")))[1:]  # skip the first (process start-up)
+    paired = paired[1:]
+    updates = [float(r["update_s"]) for r in rows]
     return {"iterations_measured": len(rows),
-            "collection_policy_steps_per_s": round(statistics.median(batch / float(r["collect_s"]) for r in rows), 1),
-            "end_to_end_policy_steps_per_s": round(statistics.median(float(r["steps_per_s"]) for r in rows), 1),
-            "ppo_update_samples_per_s": round(statistics.median(batch / float(r["update_s"]) for r in rows), 1),
+            "collection_policy_steps_per_s": round(statistics.median(r for r, _ in paired), 1),
+            "end_to_end_policy_steps_per_s": round(statistics.median(batch / (batch / r + u)
+                                                                     for (r, _), u in zip(paired, updates)), 1),
+            "physics_limit_policy_steps_per_s": round(statistics.median(lim for _, lim in paired), 1),
+            "fraction_of_physics_limit": round(statistics.median(r / lim for r, lim in paired), 3),
+            "ppo_update_samples_per_s": round(statistics.median(batch / u for u in updates), 1),
             "mean_episode_length_s": round(statistics.median(float(r["charts/episode_length_s"]) for r in rows), 2),
             }, cfg
 
 
 def main() -> None:
-    with mp.get_context("spawn").Pool(2) as pool:
-        bare = sum(pool.map(bare_steps_per_s, range(2)))
     alone = environments_alone()
-    walking, cfg = collection("shipped")
-    fresh, _ = collection("")
-    with mp.get_context("spawn").Pool(2) as pool:  # again after the runs: the machine is shared
-        bare = statistics.median([bare, sum(pool.map(bare_steps_per_s, range(2)))])
+    with mp.get_context("spawn").Pool(2) as pool:
+        walking, cfg = collection("shipped", pool)
+        fresh, _ = collection("", pool)
     sub = cfg.env.sim.control_substeps
-    limit = bare / sub
     result = {
         "what": "PPO on gaitpredict/Imitation-v0 (C0 cycles 1-8), 2 worker processes x 16 environments, "
                 f"{sub} physics steps per policy step, actor/critic 2 x {cfg.hidden[0]}; 'walking': "
                 "starting from the shipped policy (long episodes, as in most of a training run); 'from_scratch': "
-                "random networks (short episodes, many resets)",
+                "random networks (short episodes, many resets); physics limit = bare mj_step throughput of two "
+                f"processes / {sub}, measured just before each iteration's collection",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
-        "bare_mj_step_per_s_2_cores": round(bare, 1),
-        "physics_limit_policy_steps_per_s": round(limit, 1),
-        "walking": {**walking, "fraction_of_physics_limit": round(walking["collection_policy_steps_per_s"] / limit, 3)},
-        "from_scratch": {**fresh, "fraction_of_physics_limit": round(fresh["collection_policy_steps_per_s"] / limit, 3)},
+        "walking": walking,
+        "from_scratch": fresh,
         "environments_alone_one_process": alone,
         "ppo_update_epochs": cfg.epochs,
         "targets": {"policy_steps_per_s_min": 3000, "fraction_of_physics_limit_min": 0.8},
