@@ -1,5 +1,5 @@
-/* Compiled parts of a simulation's control interval: the policy's observation, its MLP, and the
- * first pass over a block of intervals' gait events, and the curve table interpolation.
+/* Compiled parts of a simulation's control interval: the policy's observation, its MLP, the
+ * curve-table interpolation of the targets, and the first pass over a block of gait events.
  *
  * They run once every control interval, between two rollouts of physics steps; in Python their
  * many small numpy calls cost more than the arithmetic (see benchmarks/simulate.py). Tests check
@@ -42,8 +42,11 @@ static int borrow(PyObject *obj, buf_t *b, const char *fmt, Py_ssize_t n, int wr
     if (f[0] == '=' || f[0] == '<' || f[0] == '@') f++;
     Py_ssize_t size = b->view.itemsize ? b->view.len / b->view.itemsize : 0;
     if (f[0] != fmt[0] || f[1] != 0 || (n >= 0 && size != n)) {
-        PyErr_Format(PyExc_ValueError, "%s: expected %zd values of type '%s', found %zd of type '%s'", name, n, fmt,
-                     size, f);
+        if (n >= 0)
+            PyErr_Format(PyExc_ValueError, "%s: expected %zd values of type '%s', found %zd of type '%s'", name, n,
+                         fmt, size, f);
+        else
+            PyErr_Format(PyExc_ValueError, "%s: expected values of type '%s', found type '%s'", name, fmt, f);
         return -1;
     }
     return 0;
