@@ -1,4 +1,5 @@
-"""The trained policy as plain arrays: observation normalisation + MLP, run with numpy.
+"""The trained policy as plain arrays: observation normalisation + MLP, run without torch (one
+observation by the compiled kernel, ``_native.mlp``; a batch with numpy).
 
 Prediction needs no torch: ``NumpyPolicy`` is what the simulator calls.
 """
