@@ -23,6 +23,14 @@
 #define SENS_FALL_START 8
 #define SENS_LEGS 14
 
+/* Loops built twice, for AVX2 and plain x86-64, the better picked at load time (GCC on x86-64
+ * Linux); one plain build elsewhere. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define VECTOR_CLONES
+#endif
+
 typedef struct {
     Py_buffer view;
     int held;
@@ -110,8 +118,7 @@ static PyObject *observation(PyObject *self, PyObject *args) {
 /* y = x W + b for W (n_in x n_out, row-major), BLOCK outputs at a time held in registers: every
  * y[j] is summed over the inputs in order, which vectorises without reordering any sum. */
 #define BLOCK 32
-__attribute__((target_clones("avx2", "default"))) static void layer(const float *x, const float *W, const float *bias,
-                                                                     float *y, int n_in, int n_out) {
+VECTOR_CLONES static void layer(const float *x, const float *W, const float *bias, float *y, int n_in, int n_out) {
     for (int j0 = 0; j0 < n_out; j0 += BLOCK) {
         float acc[BLOCK] = {0};
         const int nb = n_out - j0 < BLOCK ? n_out - j0 : BLOCK;
@@ -151,7 +158,7 @@ static inline float tanh_f32(float x) {
     return x * p / q;
 }
 
-__attribute__((target_clones("avx2", "default"))) static void tanh_all(float *y, int n) {
+VECTOR_CLONES static void tanh_all(float *y, int n) {
     for (int j = 0; j < n; j++) y[j] = tanh_f32(y[j]);
 }
 
