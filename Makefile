@@ -10,7 +10,7 @@ DATA_ENV := $(if $(wildcard $(SHARED_DATA)/falisse2019),GAITPREDICT_DATA=$(SHARE
 
 .PHONY: demo test lint system-deps venv benchmarks clean
 
-$(BIN)/.installed: pyproject.toml requirements.lock src/gaitpredict/_native.c
+$(BIN)/.installed: pyproject.toml setup.py requirements.lock src/gaitpredict/_native.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -c requirements.lock torch==2.13.0
