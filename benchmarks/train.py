@@ -106,6 +106,7 @@ def collection(init_from: str, pool) -> tuple[dict, PPOConfig]:
                                                                      for (r, _), u in zip(paired, updates)), 1),
             "physics_limit_policy_steps_per_s": round(statistics.median(lim for _, lim in paired), 1),
             "fraction_of_physics_limit": round(statistics.median(r / lim for r, lim in paired), 3),
+            "paired_fractions_sorted": sorted(round(r / lim, 3) for r, lim in paired),
             "ppo_update_samples_per_s": round(statistics.median(batch / u for u in updates), 1),
             "mean_episode_length_s": round(statistics.median(float(r["charts/episode_length_s"]) for r in rows), 2),
             }, cfg

@@ -111,3 +111,15 @@ def test_derived_curves_match_a_full_rebuild(library):
     vec[8::9] = 0.03  # every curve shifted: the positions moved, so the table is refilled exactly
     mod = shifted.apply(library[0], vec)
     np.testing.assert_allclose(mod.targets(phase), mod.evaluate(phase)[0], atol=1e-6)
+
+
+def test_control_slice_finds_a_coordinate_in_the_vector():
+    from gaitpredict.curves.modification import stiff_knee
+    from gaitpredict.errors import ConfigError
+
+    for shift in (False, True):
+        space = stiff_knee(phase_shift=shift)
+        labels = space.labels()[space.control_slice("knee_angle_r")]
+        assert labels == [f"knee_angle_r[{k}]" for k in range(8)]
+    with pytest.raises(ConfigError, match="ankle_angle_r is not one of its coordinates"):
+        stiff_knee().control_slice("ankle_angle_r")

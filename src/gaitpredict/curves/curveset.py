@@ -105,13 +105,13 @@ class CurveSet:
         out.__dict__["_table"] = (y, dy)  # cached_property storage of a frozen dataclass
         return out
 
-    def targets(self, phase: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def targets(self, phase: np.ndarray) -> np.ndarray:
         """Fast curve positions (n x ncoord) at unwrapped ``phase``: cubic Hermite interpolation of
-        a dense table of the exact curves (``evaluate`` is the exact path; pelvis_tx included).
-        Compiled (``_native.hermite``); ``out``: an (n x ncoord) array to fill."""
+        a dense table of the exact curves (``evaluate`` is the exact path; pelvis_tx included),
+        compiled (``_native.hermite``)."""
         y, dy = self._table
         phase = np.ascontiguousarray(phase, dtype=float).reshape(-1)
-        q = np.empty((phase.shape[0], y.shape[1])) if out is None else out
+        q = np.empty((phase.shape[0], y.shape[1]))
         names = self.coordinate_names
         _native.hermite(y, dy, phase, names.index("pelvis_tx") if "pelvis_tx" in names else -1, self.stride_length_m, q)
         return q

@@ -65,6 +65,14 @@ class ModificationSpace:
                 hi.append(self.max_phase_shift)
         return np.array(lo), np.array(hi)
 
+    def control_slice(self, name: str) -> slice:
+        """Where coordinate ``name``'s control-value offsets sit in a vector."""
+        names = [c.name for c in self.coordinates]
+        if name not in names:
+            raise ConfigError(f"modification space: {name} is not one of its coordinates ({', '.join(names)})")
+        k = names.index(name) * (self.n_control + (1 if self.phase_shift else 0))
+        return slice(k, k + self.n_control)
+
     def labels(self) -> list[str]:
         out = []
         for c in self.coordinates:

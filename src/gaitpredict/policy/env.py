@@ -78,8 +78,8 @@ class ImitationEnv(gym.Env):
         lo, hi = space.bounds()
         share = self.cfg.stiff_knee_offset_share
         vec = np.clip(share * (hi - lo) / 2 * rng.uniform(-1.0, 1.0, space.size), lo, hi)
-        k = space.labels().index("knee_angle_r[0]")
-        vec[k:k + space.n_control] = knee_clip_offsets(curves, brace_deg + rng.uniform(*self.cfg.stiff_knee_margin_deg))
+        vec[space.control_slice("knee_angle_r")] = knee_clip_offsets(
+            curves, brace_deg + rng.uniform(*self.cfg.stiff_knee_margin_deg))
         return space.apply(curves, vec, name=f"{curves.name}+stiff")
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

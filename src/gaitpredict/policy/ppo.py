@@ -209,10 +209,14 @@ def _mlp(torch, sizes, out_scale):
     return torch.nn.Sequential(*layers)
 
 
+def _linear_layers(net) -> list:
+    """The Linear layers of an ``_mlp``, first to last."""
+    return [m for m in net if m.__class__.__name__ == "Linear"]
+
+
 def _numpy_layers(net) -> list[tuple[np.ndarray, np.ndarray]]:
     """(W (in x out), b) of every Linear layer of a tanh MLP, as float32 arrays."""
-    return [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in net
-            if m.__class__.__name__ == "Linear"]
+    return [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in _linear_layers(net)]
 
 
 def _normalise(obs: np.ndarray, mean: np.ndarray, inv_std: np.ndarray) -> np.ndarray:
@@ -307,7 +311,7 @@ class Trainer:
 
         if path.suffix == ".npz":
             policy = NumpyPolicy.load(path)
-            lins = [m for m in self.actor if isinstance(m, self.torch.nn.Linear)]
+            lins = _linear_layers(self.actor)
             if [tuple(m.weight.shape[::-1]) for m in lins] != [w.shape for w in policy.weights]:
                 raise GaitError(f"{path}: policy layers {[w.shape for w in policy.weights]} do not match "
                                 f"hidden={self.cfg.hidden} and this environment")
@@ -327,7 +331,7 @@ class Trainer:
         self.norm.mean, self.norm.var, self.norm.count = s["norm"]
 
     def export(self) -> NumpyPolicy:
-        lins = [m for m in self.actor if isinstance(m, self.torch.nn.Linear)]
+        lins = _linear_layers(self.actor)
         meta = {"trained_on": self.cfg.clips, "seed": self.cfg.seed, "samples": self.steps, "init_from": self.cfg.init_from,
                 "wall_s": round(self.wall_s, 1), "iteration": self.iteration, "hidden": list(self.cfg.hidden),
                 "git": git_hash(), "max_correction_rad": self.cfg.env.sim.max_correction_rad}

@@ -60,13 +60,10 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
     space = space_of(cfg)
     vec = np.zeros(space.size)
     brace = cfg.sim.knee_brace_deg
-    labels = space.labels()
-    if brace is not None and "knee_angle_r[0]" in labels:
-        ref = load_reference(cfg.reference)
+    if brace is not None and "knee_angle_r" in [c.name for c in space.coordinates]:
         lo, hi = space.bounds()
-        k = labels.index("knee_angle_r[0]")
-        sl = slice(k, k + space.n_control)
-        vec[sl] = np.clip(knee_clip_offsets(ref, brace), lo[sl], hi[sl])
+        sl = space.control_slice("knee_angle_r")
+        vec[sl] = np.clip(knee_clip_offsets(load_reference(cfg.reference), brace), lo[sl], hi[sl])
     return vec
 
 
