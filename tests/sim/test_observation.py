@@ -1,5 +1,6 @@
 """The compiled observation against its numpy formulation, on states of a real run."""
 
+import copy
 import math
 
 import mujoco
@@ -27,16 +28,24 @@ def observation_numpy(d: mujoco.MjData, ref_q, phase, ref_pelvis):
 
 @pytest.mark.parametrize("start_phase", [0.0, 0.6])
 def test_observation_matches_numpy(library, start_phase):
+    """Against an MjData stepped alongside by mj_step with the same servo targets: the same
+    states to the bit, and the observation of each from the numpy formula."""
     sim, policy = Simulator(), shipped_policy()
     sim.start(library[2], start_phase=start_phase, max_seconds=5.0)
+    d = copy.deepcopy(sim.data)  # the start state, as the run's reset left it
     checked = 0
     while not sim.exhausted and checked < 150:
         i = sim.steps
         o = sim.observe()
-        expected = observation_numpy(sim.data, sim.targets[i], float(sim.phases[i]) % 1.0, sim.ref_pelvis[i // 16])
+        expected = observation_numpy(d, sim.targets[i], float(sim.phases[i]) % 1.0, sim.ref_pelvis[i // 16])
         np.testing.assert_allclose(o, expected, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(sim.observation(sim.targets[i], 0.25)[81:], 0.0)  # no reference pelvis
-        sim.advance(0.5 * np.clip(policy(o), -1, 1))
+        correction = 0.5 * np.clip(policy(o), -1, 1)
+        sim.advance(correction)
+        for k in range(16):
+            d.ctrl[:] = sim.targets[i + k] + correction
+            mujoco.mj_step(sim.model, d)
+        np.testing.assert_array_equal(sim.qpos_log[sim.steps - 1], d.qpos)
         checked += 1
     assert checked == 150 and not sim.failure  # a walk, so the states are varied (turns, swings)
 

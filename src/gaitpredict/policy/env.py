@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 from gaitpredict.curves.curveset import CurveSet
@@ -52,14 +51,14 @@ class ImitationEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, curves: list[CurveSet] | None = None, cfg: EnvConfig = EnvConfig()):
+    def __init__(self, curves: list[CurveSet] | None = None, cfg: EnvConfig = EnvConfig(), sim: Simulator | None = None):
         if curves is None:
             from gaitpredict.curves.curveset import default_library, select
 
             curves = select(default_library(), "1-8")
         self.cfg = cfg
         self.curves = curves
-        self.sim = Simulator(cfg.sim)
+        self.sim = Simulator(cfg.sim) if sim is None else sim
         self.refs = [R.ReferenceFeatures(self.sim.model, c) for c in curves]
         self.torque_norm = R.torque_norm(self.sim.model)
         self.ee_ids = R.end_effector_ids(self.sim.model)
@@ -114,12 +113,9 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     (name -> (E,)) and the failure causes."""
     first = envs[0]
     corrections = first.cfg.sim.max_correction_rad * np.clip(actions, -1.0, 1.0)
-    failures = [e.sim.advance(c) for e, c in zip(envs, corrections)]
-    for e in envs:
-        # mj_step leaves kinematics of the previous substep; recompute for this state's features.
-        mujoco.mj_kinematics(e.sim.model, e.sim.data)
-        mujoco.mj_comPos(e.sim.model, e.sim.data)
-    f = R.features([e.sim.data for e in envs], first.ee_ids)
+    sims = [e.sim for e in envs]
+    failures = Simulator.advance_group(sims, corrections)
+    f = R.features(*Simulator.group_state(sims), first.ee_ids)
     ref = R.Features.from_rows(np.stack([e.reference.row(e.sim.phase) for e in envs]))
     t = R.terms(f, ref, np.array([e.sim.last_torque_sum for e in envs]), first.torque_norm, first.cfg.reward)
     terminated = np.array([fl in _TERMINAL for fl in failures])

@@ -70,9 +70,10 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
         return [ToyTrackingEnv() for _ in range(n_env)]
     from gaitpredict.curves.curveset import default_library, select
     from gaitpredict.policy.env import ImitationEnv
+    from gaitpredict.sim.simulator import Simulator
 
     curves = select(default_library(), clips)
-    return [ImitationEnv(curves, cfg) for _ in range(n_env)]
+    return [ImitationEnv(curves, cfg, sim) for sim in Simulator.group(cfg.sim, n_env)]
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -80,34 +81,40 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 class Rollouts:
     """Samples of ``T`` steps of ``n`` environments, (T x n [x dim]) each: the observation as
-    observed and normalised as the networks saw it, action, its log-probability, value, reward
-    (truncated episodes bootstrapped), episode end; the value after the last step; and every ended
+    observed and normalised as the networks saw it, action, its log-probability, reward, episode
+    end; the normalised observation after the last step; each truncated episode's last normalised
+    observation with its (step, environment), for the trainer to bootstrap; and every ended
     episode as (step, environment, return, length_s, cycles)."""
 
     def __init__(self, T: int, n: int, n_obs: int, n_act: int):
         self.raw_obs = np.zeros((T, n, n_obs))
         self.obs = np.zeros((T, n, n_obs), np.float32)
         self.act = np.zeros((T, n, n_act))
-        self.logp, self.val, self.rew = np.zeros((T, n)), np.zeros((T, n)), np.zeros((T, n))
+        self.logp, self.rew = np.zeros((T, n)), np.zeros((T, n))
         self.done = np.zeros((T, n), bool)
-        self.last_val = np.zeros(n)
+        self.last_obs = np.zeros((n, n_obs), np.float32)
+        self.truncated: list[tuple[int, int]] = []
+        self.truncated_obs: list[np.ndarray] = []
         self.episodes: list[tuple] = []
 
     @staticmethod
     def concatenate(parts: list[Rollouts]) -> Rollouts:
         """Parts side by side (environments of the second after the first's, ...)."""
         out = Rollouts.__new__(Rollouts)
-        for k in ("raw_obs", "obs", "act", "logp", "val", "rew", "done"):
+        for k in ("raw_obs", "obs", "act", "logp", "rew", "done"):
             setattr(out, k, np.concatenate([getattr(p, k) for p in parts], axis=1))
-        out.last_val = np.concatenate([p.last_val for p in parts])
-        offsets = np.cumsum([0] + [p.last_val.shape[0] for p in parts])
+        out.last_obs = np.concatenate([p.last_obs for p in parts])
+        offsets = np.cumsum([0] + [p.last_obs.shape[0] for p in parts])
+        out.truncated = [(t, int(i + off)) for p, off in zip(parts, offsets) for t, i in p.truncated]
+        out.truncated_obs = [o for p in parts for o in p.truncated_obs]
         out.episodes = sorted((t, int(i + off), *rest) for p, off in zip(parts, offsets) for t, i, *rest in p.episodes)
         return out
 
 
-def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, gamma: float, seed_seq: np.random.SeedSequence):
-    """Steps its environments with the policy it is sent, ``T`` steps at a time: the policy runs
-    here, so a worker never waits for the trainer while it collects."""
+def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, seed_seq: np.random.SeedSequence):
+    """Steps its environments with the actor it is sent, ``T`` steps at a time: the actor runs
+    here, so a worker never waits for the trainer while it collects (the trainer evaluates the
+    critic on the whole batch afterwards)."""
     from gaitpredict.policy.env import step_envs
 
     envs = make_envs(task, clips, cfg, n_env)
@@ -120,7 +127,7 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, gamma: fl
         if cmd == "close":
             remote.close()
             return
-        T, mean, inv_std, std, actor, critic, seed = job
+        T, mean, inv_std, std, actor, seed = job
         rng = np.random.default_rng(seed)
         out = Rollouts(T, n_env, obs.shape[1], envs[0].action_space.shape[0])
 
@@ -128,7 +135,7 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, gamma: fl
             x = _normalise(obs, mean, inv_std)
             mu = _forward(actor, x)
             a = mu + std * rng.standard_normal(mu.shape)
-            out.raw_obs[t], out.obs[t], out.act[t], out.val[t] = obs, x, a, _forward(critic, x)[:, 0]
+            out.raw_obs[t], out.obs[t], out.act[t] = obs, x, a
             out.logp[t] = -0.5 * np.sum(((a - mu) / std) ** 2, axis=1)
             if task == "imitation":
                 obs, rew, term, trunc, _, _ = step_envs(envs, a)
@@ -136,9 +143,9 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, gamma: fl
                 steps = [e.step(ai) for e, ai in zip(envs, a)]
                 obs = np.stack([st[0] for st in steps])
                 rew, term, trunc = (np.array([st[k] for st in steps]) for k in (1, 2, 3))
-            if trunc.any():  # bootstrap truncated episodes with the value of their last state
-                rew = rew.copy()
-                rew[trunc] += gamma * _forward(critic, _normalise(obs[trunc], mean, inv_std))[:, 0]
+            for i in np.flatnonzero(trunc):  # bootstrapped by the trainer with the value of this state
+                out.truncated.append((t, int(i)))
+                out.truncated_obs.append(_normalise(obs[i], mean, inv_std))
             ended = term | trunc
             out.rew[t], out.done[t] = rew, ended
             ep_return += rew
@@ -148,7 +155,7 @@ def _worker(remote, task: str, clips: str, cfg: EnvConfig, n_env: int, gamma: fl
                 out.episodes.append((t, int(i), float(ep_return[i]), *info))
                 ep_return[i] = 0.0
                 obs[i] = envs[i].reset()[0]
-        out.last_val[:] = _forward(critic, _normalise(obs, mean, inv_std))[:, 0]
+        out.last_obs[:] = _normalise(obs, mean, inv_std)
         remote.send(out)
 
 
@@ -165,7 +172,7 @@ class VecEnv:
             for child_seq in seed_seq.spawn(cfg.n_workers):
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker, args=(child, cfg.task, cfg.clips, cfg.env, cfg.envs_per_worker,
-                                                      cfg.gamma, child_seq), daemon=True)
+                                                      child_seq), daemon=True)
                 p.start()
                 self.remotes.append(parent)
                 self.procs.append(p)
@@ -178,11 +185,11 @@ class VecEnv:
         self.n_obs = [r.recv() for r in self.remotes][0]
         self.n = cfg.n_workers * cfg.envs_per_worker
 
-    def collect(self, T: int, mean, inv_std, std: float, actor, critic, seeds) -> Rollouts:
-        """``T`` steps of every environment with the policy (actor, critic layers) on observations
-        normalised by (mean, inv_std), noise std ``std``, one seed per worker."""
+    def collect(self, T: int, mean, inv_std, std: float, actor, seeds) -> Rollouts:
+        """``T`` steps of every environment with the actor's layers on observations normalised by
+        (mean, inv_std), noise std ``std``, one seed per worker."""
         for r, seed in zip(self.remotes, seeds):
-            r.send(("collect", (T, mean, inv_std, std, actor, critic, seed)))
+            r.send(("collect", (T, mean, inv_std, std, actor, seed)))
         return Rollouts.concatenate([r.recv() for r in self.remotes])
 
     def close(self):
@@ -355,10 +362,23 @@ class Trainer:
         noise from seeds drawn here (so the samples do not depend on the workers' timing)."""
         mean, inv_std = self.norm.mean.copy(), 1.0 / self.norm.std
         seeds = self.rng.integers(2**63, size=len(envs.remotes))
-        out = envs.collect(self.cfg.rollout_steps, mean, inv_std, std, _numpy_layers(self.actor),
-                           _numpy_layers(self.critic), seeds)
+        out = envs.collect(self.cfg.rollout_steps, mean, inv_std, std, _numpy_layers(self.actor), seeds)
         self.norm.update(out.raw_obs.reshape(-1, out.raw_obs.shape[-1]))
         return out
+
+    def _values(self, batch: Rollouts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The critic on every observation of the batch and after its last step, and the rewards
+        with each truncated episode bootstrapped by the value of its last state."""
+        def value(x: np.ndarray) -> np.ndarray:
+            with self.torch.no_grad():
+                return self.critic(self.torch.as_tensor(x.reshape(-1, x.shape[-1])))[:, 0].double().numpy()
+
+        T, n = batch.rew.shape
+        rew = batch.rew.copy()
+        if batch.truncated:
+            t, i = np.array(batch.truncated).T
+            rew[t, i] += self.cfg.gamma * value(np.stack(batch.truncated_obs))
+        return value(batch.obs).reshape(T, n), value(batch.last_obs), rew
 
     # the loop ------------------------------------------------------------------------------------
     def train(self, *, resume: bool = False) -> NumpyPolicy:
@@ -407,18 +427,19 @@ class Trainer:
                     episodes["length_s"].append(length)
                     episodes["cycles"].append(cycles)
                 t_collect = time.perf_counter() - t_iter
+                t_up = time.perf_counter()
+                val, last_val, rew = self._values(batch)
                 # GAE
                 adv = np.zeros((T, n))
                 gae = np.zeros(n)
                 for t in reversed(range(T)):
-                    nv = batch.last_val if t == T - 1 else batch.val[t + 1]
+                    nv = last_val if t == T - 1 else val[t + 1]
                     nonterm = 1.0 - batch.done[t]
-                    delta = batch.rew[t] + cfg.gamma * nv * nonterm - batch.val[t]
+                    delta = rew[t] + cfg.gamma * nv * nonterm - val[t]
                     gae = delta + cfg.gamma * cfg.gae_lambda * nonterm * gae
                     adv[t] = gae
-                ret = adv + batch.val
+                ret = adv + val
                 # PPO update
-                t_up = time.perf_counter()
                 B = T * n
                 X = torch.as_tensor(batch.obs.reshape(B, -1), dtype=torch.float32)
                 A = torch.as_tensor(batch.act.reshape(B, -1), dtype=torch.float32)

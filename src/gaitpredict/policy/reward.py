@@ -68,18 +68,16 @@ def _to_heading(c: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([c * x - s * z, y, s * x + c * z], axis=-1)
 
 
-def features(datas: list[mujoco.MjData], ee_ids: np.ndarray) -> Features:
-    """Features of the current states; each data must have kinematics and COM computed."""
-    qpos = np.stack([d.qpos for d in datas])
-    qvel = np.stack([d.qvel for d in datas])
-    xpos = np.stack([d.xpos for d in datas])
-    up = np.stack([d.xmat[1] for d in datas])[:, 1::3]  # pelvis y-axis: column 1 of the row-major matrix
-    com = np.stack([d.subtree_com[1] for d in datas])
+def features(qpos: np.ndarray, qvel: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, com: np.ndarray,
+             ee_ids: np.ndarray) -> Features:
+    """Features of E states from their MjData arrays, (E x ...) each: qpos, qvel, body positions,
+    orientations and subtree centres of mass."""
+    up = xmat[:, 1, 1::3]  # pelvis y-axis: column 1 of the row-major matrix
     yaw = heading_yaw(qpos)
     c, s = np.cos(yaw), np.sin(yaw)
     ee = _to_heading(c, s, xpos[:, ee_ids] - xpos[:, 1:2])
     com_v = _to_heading(c, s, qvel[:, 0:3])
-    return Features(qpos[:, 7:], qvel[:, 6:], up, ee, np.concatenate([com[:, 1:2], com_v], axis=1))
+    return Features(qpos[:, 7:], qvel[:, 6:], up, ee, np.concatenate([com[:, 1, 1:2], com_v], axis=1))
 
 
 def terms(sim: Features, ref: Features, torque_sum: np.ndarray, torque_norm: float,
@@ -116,7 +114,8 @@ class ReferenceFeatures:
             data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
-            rows.append(features([data], ids).rows()[0])
+            rows.append(features(data.qpos[None], data.qvel[None], data.xpos[None], data.xmat[None],
+                                 data.subtree_com[None], ids).rows()[0])
         self.table = np.array(rows)
 
     def row(self, phase: float) -> np.ndarray:

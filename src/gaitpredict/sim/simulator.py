@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from mujoco import rollout as mj_rollout
+from mujoco import batch as mj_batch
 
 from gaitpredict import _native
 from gaitpredict import coordinates as C
@@ -158,6 +158,59 @@ def heading_yaw(qpos: np.ndarray) -> np.ndarray:
     return np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
 
 
+_FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+
+
+def _own_model(cfg: SimConfig) -> mujoco.MjModel:
+    return copy.deepcopy(skeleton.load_model(cfg.model))  # a simulator's own: the brace edits it
+
+
+class _Physics:
+    """The physics of one or more simulators: a MuJoCo batch on the caller's thread, simulation
+    ``i`` on ``models[i]``. Each simulation's whole integration state (warm start included) lives
+    in its row, so one call can run a control interval of many simulations, with the same bits as
+    mj_step in a loop over one MjData each."""
+
+    def __init__(self, models: list[mujoco.MjModel]):
+        self.models = models
+        self.batch = mj_batch.Batch(models[0], len(models), nthread=1)
+        self.batch.set_models(models)
+        self._buffers = None
+        b = self.batch
+        self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
+        # computed in each simulation's last physics step (as MjData after mj_step)
+        self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
+                                                                            "actuator_force"))
+
+    @property
+    def n(self) -> int:
+        return len(self.models)
+
+    def buffers(self, n: int, sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Controls, state and sensor logs of one interval of ``n`` simulations (kept for reuse)."""
+        if self._buffers is None or self._buffers[0].shape[:2] != (n, sub):
+            m = self.models[0]
+            self._buffers = (np.empty((n, sub, m.nu)), np.empty((n, sub, mujoco.mj_stateSize(m, _FULLPHYSICS))),
+                             np.empty((n, sub, m.nsensordata)))
+        return self._buffers
+
+    def models_changed(self) -> None:
+        self.batch.set_models(self.models)
+
+    def load(self, i: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Simulation ``i`` continues from ``data``'s state (and its kinematics, as last computed)."""
+        mujoco.mj_getState(model, data, self.batch.state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.batch._b.forward(np.array([i], np.int32), int(mujoco.mjtStage.mjSTAGE_POS))
+
+    def rollout(self, ids: np.ndarray | None, control: np.ndarray, state: np.ndarray, sensordata: np.ndarray) -> int:
+        """One control interval of simulations ``ids`` (None: all), servo targets ``control``
+        (n x sub x nu), logging the full physics state and the sensors after every step into
+        ``state`` and ``sensordata`` (n x sub x ...); returns how many raised a MuJoCo error."""
+        return self.batch._b.rollout(ids, control.shape[1], control, _CTRL,
+                                     [(None, int(_FULLPHYSICS), state), ("sensordata", 0, sensordata)])
+
+
 class Simulator:
     """One skeleton, one MjData; simulates gait from a CurveSet with an optional policy.
 
@@ -165,30 +218,33 @@ class Simulator:
     [-1, 1], scaled by ``max_correction_rad``.
     """
 
-    def __init__(self, cfg: SimConfig = SimConfig()):
+    def __init__(self, cfg: SimConfig = SimConfig(), _slot: tuple[_Physics, int] | None = None):
         self.cfg = cfg
-        self.model = copy.deepcopy(skeleton.load_model(cfg.model))  # its own: the brace edits it
-        self.data = mujoco.MjData(self.model)
+        if _slot is None:
+            _slot = (_Physics([_own_model(cfg)]), 0)
+        self._physics, self._slot = _slot
+        self.model = self._physics.models[self._slot]
+        self.data = mujoco.MjData(self.model)  # the reset's workspace; the batch holds the run's state
         self.dt = self.model.opt.timestep
         self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
-        # One control interval's physics steps run in C (mujoco.rollout), from the full physics
-        # state plus the solver's warm start: bit-identical to calling mj_step in a loop.
-        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        self.nstate = mujoco.mj_stateSize(self.model, self._spec)
-        self._roller = mj_rollout.Rollout(nthread=0)
-        self._state0 = np.empty((1, self.nstate))  # the state a run starts from
-        self._warm0 = np.empty((1, self.model.nv))
+        self.nstate = mujoco.mj_stateSize(self.model, _FULLPHYSICS)
         self._block = np.empty((1, cfg.control_substeps, self.model.nu))  # one interval's controls
-        self._models, self._datas = [self.model], [self.data]
-        # Views of the MjData arrays read every control interval (a property access costs more
-        # than the arithmetic): pose, velocities, pelvis orientation, servo torques, warm start.
-        d = self.data
-        self._qpos, self._qvel, self._pelvis_xmat = d.qpos, d.qvel, d.xmat[1]
-        self._servo_torque, self._warmstart = d.actuator_force, d.qacc_warmstart
+        self._ids = np.array([self._slot], np.int32)
+        # Views of this simulation's row of the batch, read every control interval (a property
+        # access costs more than the arithmetic): pose and velocities (its state), and what MuJoCo
+        # computed in the last physics step: pelvis orientation, servo torques.
+        p, i = self._physics, self._slot
+        self._qpos, self._qvel, self._pelvis_xmat, self._servo_torque = p.qpos[i], p.qvel[i], p.xmat[i, 1], p.force[i]
         self._knee = self.model.joint("knee_angle_r").id
         self._knee_range = self.model.jnt_range[self._knee].copy()
         self._knee_solref = self.model.jnt_solref[self._knee].copy()
         self.set_knee_brace(cfg.knee_brace_deg)
+
+    @staticmethod
+    def group(cfg: SimConfig, n: int) -> list[Simulator]:
+        """``n`` simulators whose control intervals can run in one MuJoCo call (``advance_group``)."""
+        physics = _Physics([_own_model(cfg) for _ in range(n)])
+        return [Simulator(cfg, (physics, i)) for i in range(n)]
 
     def set_knee_brace(self, flexion_deg: float | None) -> None:
         """Brace the right knee: flexion stops at ``flexion_deg`` (None: the anatomical range)."""
@@ -198,6 +254,7 @@ class Simulator:
         if flexion_deg is not None:
             m.jnt_range[j, 0] = max(-math.radians(flexion_deg), self._knee_range[0])  # < 0 in flexion
             m.jnt_solref[j] = (self.cfg.knee_brace_stiffness_s, 1.0)
+        self._physics.models_changed()
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
@@ -235,7 +292,7 @@ class Simulator:
         self._targets_ready = 0
         self._extend_targets(1)
         self.reset(curves, start_phase)
-        mujoco.mj_getState(self.model, self.data, self._state0[0], self._spec)
+        self._physics.load(self._slot, self.model, self.data)
         self.state_log = np.empty((nstep, self.nstate))  # full physics state after every step
         self.qpos_log = self.state_log[:, 1:1 + self.model.nq]  # (time, qpos, qvel, ...)
         self.sens_log = np.empty((nstep, self.model.nsensordata))
@@ -289,7 +346,48 @@ class Simulator:
     def advance(self, correction: np.ndarray) -> str:
         """Run one control interval with a joint-target ``correction`` (23,) in rad and its gait
         events; returns the failure cause ("" while walking)."""
-        if self._step(correction):
+        return self._events_after(self._step(correction))
+
+    @staticmethod
+    def advance_group(sims: list[Simulator], corrections: np.ndarray) -> list[str]:
+        """``advance`` for simulators of one ``group``, in slot order, with their physics in one
+        MuJoCo call; ``corrections`` (n x 23)."""
+        physics, sub = sims[0]._physics, sims[0].cfg.control_substeps
+        control, state, sens = physics.buffers(len(sims), sub)
+        ok = [s._controls(c, u) for s, c, u in zip(sims, corrections, control)]
+        slots = [s._slot for s in sims]
+        if any(b <= a for a, b in zip(slots, slots[1:])) or sims[0]._physics is not sims[-1]._physics:
+            raise ValueError("advance_group needs simulators of one group, in slot order")
+        run = [j for j, good in enumerate(ok) if good]
+        if len(run) == len(sims):
+            failed = physics.rollout(np.array(slots, np.int32) if len(sims) < physics.n else None, control, state, sens)
+        else:
+            control, state, sens = control[run], state[run], sens[run]
+            failed = physics.rollout(np.array([slots[j] for j in run], np.int32), control, state, sens)
+        stepped = [False] * len(sims)
+        for r, j in enumerate(run):
+            sim = sims[j]
+            if failed and physics.batch.status[sim._slot]:
+                continue
+            k = sim.steps // sub
+            sim._state_blocks[k, 0] = state[r]
+            sim._sens_blocks[k, 0] = sens[r]
+            sim._stepped(k)
+            stepped[j] = True
+        return [sim._events_after(done) for sim, done in zip(sims, stepped)]
+
+    @staticmethod
+    def group_state(sims: list[Simulator]) -> tuple[np.ndarray, ...]:
+        """(qpos, qvel, xpos, xmat, subtree_com), (n x ...) each, of simulators of one group: the
+        state now, and the kinematics MuJoCo computed in the last physics step (as in an MjData
+        after mj_step; one 2 ms step older than the state)."""
+        p = sims[0]._physics
+        rows = [s._slot for s in sims]
+        sel = slice(None) if rows == list(range(p.n)) else rows
+        return p.qpos[sel], p.qvel[sel], p.xpos[sel], p.xmat[sel], p.com[sel]
+
+    def _events_after(self, stepped: bool) -> str:
+        if stepped:
             self._scan(cycles=None, stop_on_failure=True)
         elif not self.failure:
             self.failure, self.failure_time = "diverged", self.steps * self.dt
@@ -297,24 +395,31 @@ class Simulator:
 
     def _step(self, correction: np.ndarray) -> bool:
         """Physics of one control interval (no events); False (nothing stepped) when the correction
-        is not finite."""
+        is not finite or MuJoCo raised an error."""
+        if not self._controls(correction, self._block[0]):
+            return False
+        k = self.steps // self.cfg.control_substeps
+        # the rollout logs straight into this run's arrays
+        if self._physics.rollout(self._ids, self._block, self._state_blocks[k], self._sens_blocks[k]):
+            return False
+        self._stepped(k)
+        return True
+
+    def _controls(self, correction: np.ndarray, out: np.ndarray) -> bool:
+        """The next interval's servo targets, reference + ``correction``, into ``out`` (sub x nu);
+        False when the correction is not finite."""
         i0, sub = self.steps, self.cfg.control_substeps
         if not math.isfinite(correction.sum()):
             return False
         if i0 + sub > self._targets_ready:
             self._extend_targets(i0 + sub)
-        np.add(self.targets[i0:i0 + sub], correction, out=self._block[0])
-        k = i0 // sub
-        # The interval starts from the state logged after the previous one (the run's start state
-        # for the first): exactly what mj_getState would return, as the rollout logs with it.
-        start = self._state_blocks[k - 1, :, -1] if k else self._state0
-        self._warm0[0] = self._warmstart
-        self._roller.rollout(self._models, self._datas, start, self._block, nstep=sub, skip_checks=True,
-                             initial_warmstart=self._warm0, state=self._state_blocks[k],
-                             sensordata=self._sens_blocks[k])
-        self.steps = i0 + sub
-        self.torque_log[k] = self._servo_torque
+        np.add(self.targets[i0:i0 + sub], correction, out=out)
         return True
+
+    def _stepped(self, k: int) -> None:
+        """Interval ``k`` was stepped and logged."""
+        self.steps += self.cfg.control_substeps
+        self.torque_log[k] = self._servo_torque
 
     def _scan(self, *, cycles: int | None, stop_on_failure: bool) -> bool:
         """Gait events of the intervals stepped since the last scan. Records the first failure;
