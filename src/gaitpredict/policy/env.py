@@ -115,9 +115,10 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     corrections = first.cfg.sim.max_correction_rad * np.clip(actions, -1.0, 1.0)
     sims = [e.sim for e in envs]
     failures = Simulator.advance_group(sims, corrections)
-    f = R.features(*Simulator.group_state(sims), first.ee_ids)
-    ref = R.Features.from_rows(np.stack([e.reference.row(e.sim.phase) for e in envs]))
-    t = R.terms(f, ref, np.array([e.sim.last_torque_sum for e in envs]), first.torque_norm, first.cfg.reward)
+    qpos, qvel, xpos, xmat, com, torque = Simulator.group_state(sims)
+    f = R.features(qpos, qvel, xpos, xmat, com, first.ee_ids)
+    ref = R.Features.from_rows(R.reference_rows([e.reference for e in envs], np.array([s.phase for s in sims])))
+    t = R.terms(f, ref, np.abs(torque).sum(axis=1), first.torque_norm, first.cfg.reward)
     terminated = np.array([fl in _TERMINAL for fl in failures])
     truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
     reward = np.where(terminated, 0.0, t["total"])

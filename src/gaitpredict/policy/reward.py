@@ -118,15 +118,17 @@ class ReferenceFeatures:
                                  data.subtree_com[None], ids).rows()[0])
         self.table = np.array(rows)
 
-    def row(self, phase: float) -> np.ndarray:
-        """Interpolated feature row (65,) at ``phase``, as ``Features.rows``."""
-        s = (phase % 1.0) * FEATURE_SAMPLES
-        i = min(int(s), FEATURE_SAMPLES - 1)
-        t = s - i
-        return (1 - t) * self.table[i] + t * self.table[i + 1]
-
     def at(self, phase: float) -> Features:
-        return Features.from_rows(self.row(phase)[None])
+        return Features.from_rows(reference_rows([self], np.array([phase])))
+
+
+def reference_rows(refs: list[ReferenceFeatures], phases: np.ndarray) -> np.ndarray:
+    """Feature rows (E x 65, as ``Features.rows``) of E references, each interpolated at its phase."""
+    s = (phases % 1.0) * FEATURE_SAMPLES
+    i = np.minimum(s.astype(np.intp), FEATURE_SAMPLES - 1)
+    t = (s - i)[:, None]
+    pairs = np.stack([r.table[k:k + 2] for r, k in zip(refs, i.tolist())])
+    return (1 - t) * pairs[:, 0] + t * pairs[:, 1]
 
 
 def torque_norm(model: mujoco.MjModel) -> float:

@@ -19,9 +19,8 @@ def reference_qpos_qvel(model: mujoco.MjModel, curves: CurveSet, phase: np.ndarr
     servos track, so the initial state matches the targets."""
     phase = np.atleast_1d(np.asarray(phase, dtype=float))
     h = _FD_S / curves.stride_time_s
-    qpos = skeleton.qpos_from_coordinates(curves.targets(phase))
-    qa = skeleton.qpos_from_coordinates(curves.targets(phase - h))
-    qb = skeleton.qpos_from_coordinates(curves.targets(phase + h))
+    coordinates = curves.targets(np.concatenate([phase, phase - h, phase + h]))  # one call: row by row
+    qpos, qa, qb = np.split(skeleton.qpos_from_coordinates(coordinates), 3)
     return qpos, skeleton.qvel_from_qpos(model, qa, qb, 2 * _FD_S)
 
 

@@ -162,41 +162,31 @@ _FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
 
-def _own_model(cfg: SimConfig) -> mujoco.MjModel:
-    return copy.deepcopy(skeleton.load_model(cfg.model))  # a simulator's own: the brace edits it
-
-
 class _Physics:
-    """The physics of one or more simulators: a MuJoCo batch on the caller's thread, simulation
-    ``i`` on ``models[i]``. Each simulation's whole integration state (warm start included) lives
-    in its row, so one call can run a control interval of many simulations, with the same bits as
-    mj_step in a loop over one MjData each."""
+    """The physics of ``n`` simulators: a MuJoCo batch of one model on the caller's thread, with
+    each simulation's joint limits its own (the brace). Each simulation's whole integration state
+    (warm start included) lives in its row, so one call can run a control interval of many
+    simulations, with the same bits as mj_step in a loop over one MjData each; they share one
+    model in memory (one cache's worth)."""
 
-    def __init__(self, models: list[mujoco.MjModel]):
-        self.models = models
-        self.batch = mj_batch.Batch(models[0], len(models), nthread=1)
-        self.batch.set_models(models)
-        self._buffers = None
+    def __init__(self, model: mujoco.MjModel, n: int):
+        self.n = n
+        self.batch = mj_batch.Batch(model, n, nthread=1)
         b = self.batch
+        self.jnt_range, self.jnt_solref = b.expand("jnt_range"), b.expand("jnt_solref")
         self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
         # computed in each simulation's last physics step (as MjData after mj_step)
         self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
                                                                             "actuator_force"))
-
-    @property
-    def n(self) -> int:
-        return len(self.models)
+        self._buffers = None
 
     def buffers(self, n: int, sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Controls, state and sensor logs of one interval of ``n`` simulations (kept for reuse)."""
         if self._buffers is None or self._buffers[0].shape[:2] != (n, sub):
-            m = self.models[0]
+            m = self.batch.model
             self._buffers = (np.empty((n, sub, m.nu)), np.empty((n, sub, mujoco.mj_stateSize(m, _FULLPHYSICS))),
                              np.empty((n, sub, m.nsensordata)))
         return self._buffers
-
-    def models_changed(self) -> None:
-        self.batch.set_models(self.models)
 
     def load(self, i: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Simulation ``i`` continues from ``data``'s state (and its kinematics, as last computed)."""
@@ -220,10 +210,10 @@ class Simulator:
 
     def __init__(self, cfg: SimConfig = SimConfig(), _slot: tuple[_Physics, int] | None = None):
         self.cfg = cfg
-        if _slot is None:
-            _slot = (_Physics([_own_model(cfg)]), 0)
-        self._physics, self._slot = _slot
-        self.model = self._physics.models[self._slot]
+        # its own model (the brace edits it) for resets; the physics steps the batch's, with this
+        # simulator's joint limits
+        self.model = copy.deepcopy(skeleton.load_model(cfg.model))
+        self._physics, self._slot = (_Physics(self.model, 1), 0) if _slot is None else _slot
         self.data = mujoco.MjData(self.model)  # the reset's workspace; the batch holds the run's state
         self.dt = self.model.opt.timestep
         self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
@@ -243,7 +233,7 @@ class Simulator:
     @staticmethod
     def group(cfg: SimConfig, n: int) -> list[Simulator]:
         """``n`` simulators whose control intervals can run in one MuJoCo call (``advance_group``)."""
-        physics = _Physics([_own_model(cfg) for _ in range(n)])
+        physics = _Physics(skeleton.load_model(cfg.model), n)
         return [Simulator(cfg, (physics, i)) for i in range(n)]
 
     def set_knee_brace(self, flexion_deg: float | None) -> None:
@@ -254,7 +244,8 @@ class Simulator:
         if flexion_deg is not None:
             m.jnt_range[j, 0] = max(-math.radians(flexion_deg), self._knee_range[0])  # < 0 in flexion
             m.jnt_solref[j] = (self.cfg.knee_brace_stiffness_s, 1.0)
-        self._physics.models_changed()
+        self._physics.jnt_range[self._slot, j] = m.jnt_range[j]
+        self._physics.jnt_solref[self._slot, j] = m.jnt_solref[j]
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
@@ -314,11 +305,6 @@ class Simulator:
     def exhausted(self) -> bool:
         return self.steps >= self._nstep
 
-    @property
-    def last_torque_sum(self) -> float:
-        """Summed absolute servo torque (N m) at the end of the last control interval."""
-        return float(np.abs(self.torque_log[self.steps // self.cfg.control_substeps - 1]).sum())
-
     def _extend_targets(self, upto: int) -> None:
         """Make targets[0:upto] available, in blocks that double up to 1024 steps (a run that falls
         early, or a short training episode, computes few)."""
@@ -353,11 +339,11 @@ class Simulator:
         """``advance`` for simulators of one ``group``, in slot order, with their physics in one
         MuJoCo call; ``corrections`` (n x 23)."""
         physics, sub = sims[0]._physics, sims[0].cfg.control_substeps
+        slots = [s._slot for s in sims]
+        if any(b <= a for a, b in zip(slots, slots[1:])) or any(s._physics is not physics for s in sims):
+            raise ValueError("advance_group needs simulators of one group, in slot order")
         control, state, sens = physics.buffers(len(sims), sub)
         ok = [s._controls(c, u) for s, c, u in zip(sims, corrections, control)]
-        slots = [s._slot for s in sims]
-        if any(b <= a for a, b in zip(slots, slots[1:])) or sims[0]._physics is not sims[-1]._physics:
-            raise ValueError("advance_group needs simulators of one group, in slot order")
         run = [j for j, good in enumerate(ok) if good]
         if len(run) == len(sims):
             failed = physics.rollout(np.array(slots, np.int32) if len(sims) < physics.n else None, control, state, sens)
@@ -378,13 +364,13 @@ class Simulator:
 
     @staticmethod
     def group_state(sims: list[Simulator]) -> tuple[np.ndarray, ...]:
-        """(qpos, qvel, xpos, xmat, subtree_com), (n x ...) each, of simulators of one group: the
-        state now, and the kinematics MuJoCo computed in the last physics step (as in an MjData
-        after mj_step; one 2 ms step older than the state)."""
+        """(qpos, qvel, xpos, xmat, subtree_com, actuator_force), (n x ...) each, of simulators of
+        one group: the state now, and what MuJoCo computed in the last physics step (as in an
+        MjData after mj_step: kinematics one 2 ms step older than the state, servo torques)."""
         p = sims[0]._physics
         rows = [s._slot for s in sims]
         sel = slice(None) if rows == list(range(p.n)) else rows
-        return p.qpos[sel], p.qvel[sel], p.xpos[sel], p.xmat[sel], p.com[sel]
+        return p.qpos[sel], p.qvel[sel], p.xpos[sel], p.xmat[sel], p.com[sel], p.force[sel]
 
     def _events_after(self, stepped: bool) -> str:
         if stepped:
