@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco
 
 from gaitpredict.curves.curveset import default_library
-from gaitpredict.policy.ppo import PPOConfig, Trainer
+from gaitpredict.policy.ppo import PPOConfig, Trainer, make_envs
 from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parent / "results" / "train.json"
@@ -44,32 +44,71 @@ def bare_steps_per_s(_=None, seconds: float = 3.0) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def environments_alone(seconds: float = 4.0) -> dict:
-    """One process: 16 environments stepped by ``step_envs`` with the shipped policy's actions
-    (plus exploration noise; inference not timed) vs bare mj_step of the same model."""
+def environments_alone(init_from: str, iterations: int = 500) -> dict:
+    """One process, 16 environments stepped by ``step_envs`` with the actions of the networks a
+    training starts from (shipped or random) plus exploration noise, each step interleaved with
+    a bare chunk as ``bare_steps_per_s`` (a reset and 200 mj_steps), so both see the same machine.
+    Also the physics cost of the states the environments visited: their control intervals
+    replayed by bare mj_step, interleaved with bare chunks as well."""
     import numpy as np
 
     from gaitpredict.policy.env import step_envs
-    from gaitpredict.policy.mlp import shipped_policy
-    from gaitpredict.policy.ppo import make_envs
+    from gaitpredict.policy.ppo import _forward, _normalise, _numpy_layers
 
-    envs = make_envs("imitation", "1-8", PPOConfig().env, 16)
-    policy = shipped_policy()
+    cfg = PPOConfig(init_from=init_from)
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(cfg, Path(tmp), progress=False)
+        if init_from:
+            from gaitpredict.policy.mlp import SHIPPED
+
+            trainer.load_networks(SHIPPED)
+    actor, mean, inv_std = _numpy_layers(trainer.actor), trainer.norm.mean, 1.0 / trainer.norm.std
+    envs = make_envs("imitation", cfg.clips, cfg.env, 16)
+    physics = envs[0].sim._physics
     obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(envs)])
-    rng = np.random.default_rng(0)
-    stepped, busy = 0, 0.0
-    while busy < seconds:
-        actions = policy(obs) + 0.3 * rng.standard_normal((16, 23))
+    rng, std = np.random.default_rng(0), float(np.exp(cfg.log_std_init))
+    bare_sim, curves = Simulator(), default_library()[0]
+    m, d = bare_sim.model, bare_sim.data
+
+    def bare_chunk(k: int) -> float:
+        t0 = time.perf_counter()
+        bare_sim.reset(curves, (k % 100) / 100)
+        d.ctrl[:] = d.qpos[7:]
+        for _ in range(200):
+            mujoco.mj_step(m, d)
+        return time.perf_counter() - t0
+
+    t_env = t_bare = 0.0
+    intervals = []  # (environment, integration state before, servo targets) of every stepped interval
+    for k in range(iterations):
+        t_bare += bare_chunk(k)
+        actions = _forward(actor, _normalise(obs, mean, inv_std)) + std * rng.standard_normal((16, 23))
+        before = physics.batch.state.copy()
         t0 = time.perf_counter()
         obs, _, term, trunc, _, _ = step_envs(envs, actions)
         for i in np.flatnonzero(term | trunc):
             obs[i] = envs[i].reset()[0]
-        busy += time.perf_counter() - t0
-        stepped += 16
-    rate = stepped / busy
-    limit = bare_steps_per_s(seconds=seconds) / PPOConfig().env.sim.control_substeps
+        t_env += time.perf_counter() - t0
+        intervals += [(i, before[i], physics.buffers(16, 16)[0][i].copy()) for i in range(16)]
+    limit = 200 * iterations / t_bare / 16
+    t_replay = t_bare2 = 0.0
+    integration = mujoco.mjtState.mjSTATE_INTEGRATION
+    for k in range(0, len(intervals), 12):
+        t_bare2 += bare_chunk(k)
+        t0 = time.perf_counter()
+        for i, state, ctrl in intervals[k:k + 12]:
+            mujoco.mj_setState(envs[i].sim.model, d, state, integration)
+            for row in ctrl:
+                d.ctrl[:] = row
+                mujoco.mj_step(envs[i].sim.model, d)
+        t_replay += time.perf_counter() - t0
+    n_chunks = -(-len(intervals) // 12)
+    state_cost = (t_replay / (16 * len(intervals))) / (t_bare2 / (200 * n_chunks))
+    rate = 16 * iterations / t_env
     return {"policy_steps_per_s": round(rate, 1), "physics_limit_one_core": round(limit, 1),
-            "fraction_of_physics_limit": round(rate / limit, 3)}
+            "fraction_of_physics_limit": round(rate / limit, 3),
+            "visited_states_cost_per_step_vs_limit_states": round(state_cost, 3),
+            "fraction_of_the_visited_states_bare_mj_step": round(rate / limit * state_cost, 3)}
 
 
 def _bare(seconds: float) -> float:
@@ -113,7 +152,7 @@ def collection(init_from: str, pool) -> tuple[dict, PPOConfig]:
 
 
 def main() -> None:
-    alone = environments_alone()
+    alone = {"walking": environments_alone("shipped"), "from_scratch": environments_alone("")}
     with mp.get_context("spawn").Pool(2) as pool:
         walking, cfg = collection("shipped", pool)
         fresh, _ = collection("", pool)

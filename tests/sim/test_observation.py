@@ -33,6 +33,7 @@ def test_observation_matches_numpy(library, start_phase):
     sim, policy = Simulator(), shipped_policy()
     sim.start(library[2], start_phase=start_phase, max_seconds=5.0)
     d = copy.deepcopy(sim.data)  # the start state, as the run's reset left it
+    mujoco.mj_forward(sim.model, d)
     checked = 0
     while not sim.exhausted and checked < 150:
         i = sim.steps

@@ -13,11 +13,16 @@ def sim():
 
 
 def test_bit_identical_runs(library):
-    a = Simulator().run(library[1], cycles=2, policy=lambda o: 0.1 * np.tanh(o[:23]))
-    b = Simulator().run(library[1], cycles=2, policy=lambda o: 0.1 * np.tanh(o[:23]))
-    np.testing.assert_array_equal(a.qpos, b.qpos)
-    np.testing.assert_array_equal(a.grf_vertical_n, b.grf_vertical_n)
-    assert a.summary() == b.summary()
+    def policy(o):
+        return 0.1 * np.tanh(o[:23])
+
+    a = Simulator().run(library[1], cycles=2, policy=policy)
+    reused = Simulator()
+    reused.run(library[1], cycles=2, policy=policy, start_phase=0.3)  # a run before it, on the same arrays
+    for b in (Simulator().run(library[1], cycles=2, policy=policy), reused.run(library[1], cycles=2, policy=policy)):
+        np.testing.assert_array_equal(a.qpos, b.qpos)
+        np.testing.assert_array_equal(a.grf_vertical_n, b.grf_vertical_n)
+        assert a.summary() == b.summary()
 
 
 def test_fall_detected(sim, library):

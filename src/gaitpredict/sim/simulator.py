@@ -189,7 +189,7 @@ class _Physics:
         return self._buffers
 
     def load(self, i: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Simulation ``i`` continues from ``data``'s state (and its kinematics, as last computed)."""
+        """Simulation ``i`` continues from ``data``'s state, its kinematics computed."""
         mujoco.mj_getState(model, data, self.batch.state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
         self.batch._b.forward(np.array([i], np.int32), int(mujoco.mjtStage.mjSTAGE_POS))
 
@@ -249,12 +249,15 @@ class Simulator:
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
-        """Put the skeleton in the reference state at ``phase``."""
+        """Put the skeleton (``data``) in the reference state at ``phase``, forward computed."""
+        self._reference_state(curves, phase)
+        mujoco.mj_forward(self.model, self.data)
+
+    def _reference_state(self, curves: CurveSet, phase: float) -> None:
         qpos, qvel = reference.reference_qpos_qvel(self.model, curves, np.array([phase]))
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos[0]
         self.data.qvel[:] = qvel[0]
-        mujoco.mj_forward(self.model, self.data)
 
     def observation(self, ref_q: np.ndarray, phase: float, out: np.ndarray | None = None,
                     ref_pelvis: np.ndarray | None = None) -> np.ndarray:
@@ -274,27 +277,34 @@ class Simulator:
         nstep = (nstep + sub - 1) // sub * sub
         self.curves = curves
         self.start_phase = start_phase
-        self.phases = start_phase + (np.arange(nstep + 1) * self.dt) / curves.stride_time_s
-        # Target at the start of every step, filled in blocks as the run advances (runs that fall
-        # early never pay for the rest).
-        self.targets = np.empty((nstep + 1, 23))
-        # reference pelvis up-axis (heading frame) and height at the start of every control interval
-        self.ref_pelvis = np.empty((nstep // sub + 1, 4))
+        if getattr(self, "_nstep", None) != nstep:  # a run as long as the last reuses its arrays
+            self._allocate(nstep)
+        np.add(start_phase, self._step_times / curves.stride_time_s, out=self.phases)
         self._targets_ready = 0
         self._extend_targets(1)
-        self.reset(curves, start_phase)
-        self._physics.load(self._slot, self.model, self.data)
-        self.state_log = np.empty((nstep, self.nstate))  # full physics state after every step
-        self.qpos_log = self.state_log[:, 1:1 + self.model.nq]  # (time, qpos, qvel, ...)
-        self.sens_log = np.empty((nstep, self.model.nsensordata))
-        self.torque_log = np.zeros((nstep // sub, self.model.nu))  # servo torques at the end of each interval
-        # the same arrays by control interval, (interval, 1, step, column): the rollout's arguments
-        self._state_blocks = self.state_log.reshape(-1, 1, sub, self.nstate)
-        self._sens_blocks = self.sens_log.reshape(-1, 1, sub, self.model.nsensordata)
-        self._nstep = nstep
+        self._reference_state(curves, start_phase)
+        self._physics.load(self._slot, self.model, self.data)  # computes what the first observation reads
         self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
         self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
+
+    def _allocate(self, nstep: int) -> None:
+        """The arrays of a run of ``nstep`` steps (filled as it advances; a run that falls early
+        never touches the rest)."""
+        sub = self.cfg.control_substeps
+        self._nstep = nstep
+        self._step_times = np.arange(nstep + 1) * self.dt
+        self.phases = np.empty(nstep + 1)
+        self.targets = np.empty((nstep + 1, 23))  # target at the start of every step
+        # reference pelvis up-axis (heading frame) and height at the start of every control interval
+        self.ref_pelvis = np.empty((nstep // sub + 1, 4))
+        self.state_log = np.empty((nstep, self.nstate))  # full physics state after every step
+        self.qpos_log = self.state_log[:, 1:1 + self.model.nq]  # (time, qpos, qvel, ...)
+        self.sens_log = np.empty((nstep, self.model.nsensordata))
+        self.torque_log = np.empty((nstep // sub, self.model.nu))  # servo torques at the end of each interval
+        # the same arrays by control interval, (interval, 1, step, column): the rollout's arguments
+        self._state_blocks = self.state_log.reshape(-1, 1, sub, self.nstate)
+        self._sens_blocks = self.sens_log.reshape(-1, 1, sub, self.model.nsensordata)
 
     @property
     def phase(self) -> float:
