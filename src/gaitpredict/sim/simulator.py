@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
+from mujoco import rollout as mj_rollout
 
 from gaitpredict import _native
 from gaitpredict import coordinates as C
@@ -163,42 +164,88 @@ _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
 
 class _Physics:
-    """The physics of ``n`` simulators: a MuJoCo batch of one model on the caller's thread, with
-    each simulation's joint limits its own (the brace). Each simulation's whole integration state
-    (warm start included) lives in its row, so one call can run a control interval of many
-    simulations, with the same bits as mj_step in a loop over one MjData each; they share one
-    model in memory (one cache's worth)."""
+    """Where simulators' physics runs, one control interval per call. Views (n x ...), row ``i``
+    for simulation ``i``: ``qpos``, ``qvel`` (the state now), and what MuJoCo computed in the last
+    physics step (as an MjData after mj_step): ``xmat``, ``xpos``, ``com`` (subtree centres of
+    mass), ``force`` (servo torques); ``jnt_range``, ``jnt_solref``: each simulation's joint
+    limits (the brace)."""
 
-    def __init__(self, model: mujoco.MjModel, n: int):
-        self.n = n
-        self.batch = mj_batch.Batch(model, n, nthread=1)
-        b = self.batch
-        self.jnt_range, self.jnt_solref = b.expand("jnt_range"), b.expand("jnt_solref")
-        self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
-        # computed in each simulation's last physics step (as MjData after mj_step)
-        self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
-                                                                            "actuator_force"))
-        self._buffers = None
+    n: int
 
     def buffers(self, n: int, sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Controls, state and sensor logs of one interval of ``n`` simulations (kept for reuse)."""
-        if self._buffers is None or self._buffers[0].shape[:2] != (n, sub):
-            m = self.batch.model
+        if getattr(self, "_buffers", None) is None or self._buffers[0].shape[:2] != (n, sub):
+            m = self.model
             self._buffers = (np.empty((n, sub, m.nu)), np.empty((n, sub, mujoco.mj_stateSize(m, _FULLPHYSICS))),
                              np.empty((n, sub, m.nsensordata)))
         return self._buffers
 
-    def load(self, i: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    def load(self, i: int, data: mujoco.MjData) -> None:
         """Simulation ``i`` continues from ``data``'s state, its kinematics computed."""
-        mujoco.mj_getState(model, data, self.batch.state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
-        self.batch._b.forward(np.array([i], np.int32), int(mujoco.mjtStage.mjSTAGE_POS))
+        raise NotImplementedError
 
     def rollout(self, ids: np.ndarray | None, control: np.ndarray, state: np.ndarray, sensordata: np.ndarray) -> int:
         """One control interval of simulations ``ids`` (None: all), servo targets ``control``
         (n x sub x nu), logging the full physics state and the sensors after every step into
         ``state`` and ``sensordata`` (n x sub x ...); returns how many raised a MuJoCo error."""
+        raise NotImplementedError
+
+    def failed(self, i: int) -> bool:
+        """Whether simulation ``i`` raised a MuJoCo error in the last rollout."""
+        return False
+
+
+class _OwnData(_Physics):
+    """One simulator's physics on its own MjData and model: each interval one ``mujoco.rollout``
+    from the state logged after the previous one and the solver's warm start (the same bits as
+    mj_step in a loop)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData):
+        self.n, self.model, self.data = 1, model, data
+        self._roller = mj_rollout.Rollout(nthread=0)
+        self._models, self._datas, self._warmstart = [model], [data], data.qacc_warmstart
+        self._state = np.empty((1, mujoco.mj_stateSize(model, _FULLPHYSICS)))  # where the next interval starts
+        self._warm = np.empty((1, model.nv))
+        self.qpos, self.qvel, self.xmat, self.xpos, self.com, self.force = (
+            x[None] for x in (data.qpos, data.qvel, data.xmat, data.xpos, data.subtree_com, data.actuator_force))
+        self.jnt_range, self.jnt_solref = model.jnt_range[None], model.jnt_solref[None]  # the model's own
+
+    def load(self, i: int, data: mujoco.MjData) -> None:
+        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_getState(self.model, self.data, self._state[0], _FULLPHYSICS)
+
+    def rollout(self, ids, control, state, sensordata) -> int:
+        self._warm[0] = self._warmstart
+        self._roller.rollout(self._models, self._datas, self._state, control, nstep=control.shape[1], skip_checks=True,
+                             initial_warmstart=self._warm, state=state, sensordata=sensordata)
+        self._state[0] = state[0, -1]
+        return 0
+
+
+class _Batch(_Physics):
+    """The physics of ``n`` simulators in a MuJoCo batch of one model, on the caller's thread: each
+    simulation's whole integration state (warm start included) lives in its row, so one call runs
+    a control interval of all of them, with the same bits as mj_step in a loop over one MjData
+    each, and they share one model in memory (one cache's worth)."""
+
+    def __init__(self, model: mujoco.MjModel, n: int):
+        self.n, self.model = n, model
+        self.batch = b = mj_batch.Batch(model, n, nthread=1)
+        self.jnt_range, self.jnt_solref = b.expand("jnt_range"), b.expand("jnt_solref")
+        self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
+        self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
+                                                                            "actuator_force"))
+
+    def load(self, i: int, data: mujoco.MjData) -> None:
+        mujoco.mj_getState(self.model, data, self.batch.state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.batch._b.forward(np.array([i], np.int32), int(mujoco.mjtStage.mjSTAGE_POS))
+
+    def rollout(self, ids, control, state, sensordata) -> int:
         return self.batch._b.rollout(ids, control.shape[1], control, _CTRL,
                                      [(None, int(_FULLPHYSICS), state), ("sensordata", 0, sensordata)])
+
+    def failed(self, i: int) -> bool:
+        return bool(self.batch.status[i])
 
 
 class Simulator:
@@ -210,11 +257,11 @@ class Simulator:
 
     def __init__(self, cfg: SimConfig = SimConfig(), _slot: tuple[_Physics, int] | None = None):
         self.cfg = cfg
-        # its own model (the brace edits it) for resets; the physics steps the batch's, with this
-        # simulator's joint limits
+        # its own model (the brace edits it) and data: alone, they are the physics; in a group, the
+        # reset's workspace, the group's batch stepping one shared model with this one's joint limits
         self.model = copy.deepcopy(skeleton.load_model(cfg.model))
-        self._physics, self._slot = (_Physics(self.model, 1), 0) if _slot is None else _slot
-        self.data = mujoco.MjData(self.model)  # the reset's workspace; the batch holds the run's state
+        self.data = mujoco.MjData(self.model)
+        self._physics, self._slot = (_OwnData(self.model, self.data), 0) if _slot is None else _slot
         self.dt = self.model.opt.timestep
         self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
         self.nstate = mujoco.mj_stateSize(self.model, _FULLPHYSICS)
@@ -233,7 +280,7 @@ class Simulator:
     @staticmethod
     def group(cfg: SimConfig, n: int) -> list[Simulator]:
         """``n`` simulators whose control intervals can run in one MuJoCo call (``advance_group``)."""
-        physics = _Physics(skeleton.load_model(cfg.model), n)
+        physics = _Batch(skeleton.load_model(cfg.model), n)
         return [Simulator(cfg, (physics, i)) for i in range(n)]
 
     def set_knee_brace(self, flexion_deg: float | None) -> None:
@@ -283,7 +330,7 @@ class Simulator:
         self._targets_ready = 0
         self._extend_targets(1)
         self._reference_state(curves, start_phase)
-        self._physics.load(self._slot, self.model, self.data)  # computes what the first observation reads
+        self._physics.load(self._slot, self.data)  # computes what the first observation reads
         self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
         self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
@@ -354,16 +401,16 @@ class Simulator:
             raise ValueError("advance_group needs simulators of one group, in slot order")
         control, state, sens = physics.buffers(len(sims), sub)
         ok = [s._controls(c, u) for s, c, u in zip(sims, corrections, control)]
-        run = [j for j, good in enumerate(ok) if good]
+        run, failed = [j for j, good in enumerate(ok) if good], 0
         if len(run) == len(sims):
             failed = physics.rollout(np.array(slots, np.int32) if len(sims) < physics.n else None, control, state, sens)
-        else:
+        elif run:
             control, state, sens = control[run], state[run], sens[run]
             failed = physics.rollout(np.array([slots[j] for j in run], np.int32), control, state, sens)
         stepped = [False] * len(sims)
         for r, j in enumerate(run):
             sim = sims[j]
-            if failed and physics.batch.status[sim._slot]:
+            if failed and physics.failed(sim._slot):
                 continue
             k = sim.steps // sub
             sim._state_blocks[k, 0] = state[r]
