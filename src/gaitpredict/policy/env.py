@@ -108,9 +108,11 @@ _TERMINAL = ("fall", "leg_collision", "diverged", "stalled")
 
 
 def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
-    """Step several environments (one control interval each) with the reward of all computed in
-    one vectorised pass; returns stacked (obs, reward, terminated, truncated), the reward terms
-    (name -> (E,)) and the failure causes."""
+    """Step environments of one simulator group (``make_envs``; or one environment) by a control
+    interval each, their physics in one MuJoCo call and the reward of all in one vectorised pass;
+    returns stacked (obs, reward, terminated, truncated), the reward terms (name -> (E,)) and the
+    failure causes. The reward's body positions, like the observation's pelvis orientation, are
+    those MuJoCo computed in the interval's last physics step, as in deployment."""
     first = envs[0]
     corrections = first.cfg.sim.max_correction_rad * np.clip(actions, -1.0, 1.0)
     sims = [e.sim for e in envs]

@@ -1,7 +1,8 @@
 """A compact PPO (clipped surrogate, GAE) for the correction policy, readable top to bottom.
 
-Data collection: ``n_workers`` processes each step ``envs_per_worker`` environments; the main
-process runs the policy on the whole batch. Observation normalisation with running statistics.
+Data collection: ``n_workers`` processes each step ``envs_per_worker`` environments (one simulator
+group, their physics in one MuJoCo call per step) with the actor they are sent; the trainer runs
+the critic on the whole batch. Observation normalisation with running statistics.
 Checkpoints every ``checkpoint_every_s``; ``resume`` continues from the last one.
 """
 
