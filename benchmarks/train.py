@@ -162,7 +162,8 @@ def main() -> None:
                 f"{sub} physics steps per policy step, actor/critic 2 x {cfg.hidden[0]}; 'walking': "
                 "starting from the shipped policy (long episodes, as in most of a training run); 'from_scratch': "
                 "random networks (short episodes, many resets); physics limit = bare mj_step throughput of two "
-                f"processes / {sub}, measured just before each iteration's collection",
+                f"processes / {sub}, measured just before each iteration's collection; collection = the workers "
+                "stepping with the actor (the critic runs on the whole batch in the update)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
         "walking": walking,
         "from_scratch": fresh,

@@ -65,22 +65,9 @@ static void release(buf_t *bufs, int n) {
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
-/* observation(qpos, qvel, pelvis_xmat, ref_q, phase, ref_pelvis | None, out): see
- * Simulator.observation for the layout. */
-static PyObject *observation(PyObject *self, PyObject *args) {
-    PyObject *o_qpos, *o_qvel, *o_xmat, *o_ref, *o_refp, *o_out;
-    double phase;
-    if (!PyArg_ParseTuple(args, "OOOOdOO", &o_qpos, &o_qvel, &o_xmat, &o_ref, &phase, &o_refp, &o_out)) return NULL;
-    buf_t b[6] = {{0}};
-    int has_refp = o_refp != Py_None;
-    if (borrow(o_qpos, &b[0], "d", 7 + NJ, 0, "qpos") || borrow(o_qvel, &b[1], "d", 6 + NJ, 0, "qvel") ||
-        borrow(o_xmat, &b[2], "d", 9, 0, "pelvis_xmat") || borrow(o_ref, &b[3], "d", NJ, 0, "ref_q") ||
-        (has_refp && borrow(o_refp, &b[4], "d", 4, 0, "ref_pelvis")) || borrow(o_out, &b[5], "d", OBS, 1, "out")) {
-        release(b, 6);
-        return NULL;
-    }
-    const double *qpos = b[0].view.buf, *qvel = b[1].view.buf, *R = b[2].view.buf, *ref = b[3].view.buf;
-    double *o = b[5].view.buf;
+/* The observation of one state (Simulator.observation has the layout); refp: NULL for none. */
+static void observe_one(const double *qpos, const double *qvel, const double *R, const double *ref, double phase,
+                        const double *refp, double *o) {
     for (int j = 0; j < NJ; j++) {
         o[j] = qpos[7 + j];
         o[NJ + j] = qvel[6 + j] * 0.1;
@@ -104,12 +91,70 @@ static PyObject *observation(PyObject *self, PyObject *args) {
         o[76 + i] = 0.2 * (R[3 * i] * qvel[3] + R[3 * i + 1] * qvel[4] + R[3 * i + 2] * qvel[5]);
     o[79] = sin(2.0 * M_PI * phase);
     o[80] = cos(2.0 * M_PI * phase);
-    if (has_refp) {
-        const double *rp = b[4].view.buf;
-        for (int i = 0; i < 3; i++) o[81 + i] = rp[i] - o[70 + i];
-        o[84] = rp[3] - o[69];
+    if (refp) {
+        for (int i = 0; i < 3; i++) o[81 + i] = refp[i] - o[70 + i];
+        o[84] = refp[3] - o[69];
     } else {
         for (int i = 81; i < OBS; i++) o[i] = 0.0;
+    }
+}
+
+/* observation(qpos, qvel, pelvis_xmat, ref_q, phase, ref_pelvis | None, out): one state. */
+static PyObject *observation(PyObject *self, PyObject *args) {
+    PyObject *o_qpos, *o_qvel, *o_xmat, *o_ref, *o_refp, *o_out;
+    double phase;
+    if (!PyArg_ParseTuple(args, "OOOOdOO", &o_qpos, &o_qvel, &o_xmat, &o_ref, &phase, &o_refp, &o_out)) return NULL;
+    buf_t b[6] = {{0}};
+    int has_refp = o_refp != Py_None;
+    if (borrow(o_qpos, &b[0], "d", 7 + NJ, 0, "qpos") || borrow(o_qvel, &b[1], "d", 6 + NJ, 0, "qvel") ||
+        borrow(o_xmat, &b[2], "d", 9, 0, "pelvis_xmat") || borrow(o_ref, &b[3], "d", NJ, 0, "ref_q") ||
+        (has_refp && borrow(o_refp, &b[4], "d", 4, 0, "ref_pelvis")) || borrow(o_out, &b[5], "d", OBS, 1, "out")) {
+        release(b, 6);
+        return NULL;
+    }
+    observe_one(b[0].view.buf, b[1].view.buf, b[2].view.buf, b[3].view.buf, phase,
+                has_refp ? b[4].view.buf : NULL, b[5].view.buf);
+    release(b, 6);
+    Py_RETURN_NONE;
+}
+
+/* observation_rows(state, qpos_adr, qvel_adr, xmat, ref_q, phase, ref_pelvis, out): the
+ * observations of n simulations of a MuJoCo batch, from their state rows (n x nstate: qpos and
+ * qvel at the given offsets) and body orientations (n x nbody x 9, the pelvis body 1), with the
+ * targets (n x 23), phases (n) and reference pelvis (n x 4) of each, into out (n x 85). */
+static PyObject *observation_rows(PyObject *self, PyObject *args) {
+    PyObject *o_state, *o_xmat, *o_ref, *o_phase, *o_refp, *o_out;
+    Py_ssize_t qpos_adr, qvel_adr;
+    if (!PyArg_ParseTuple(args, "OnnOOOOO", &o_state, &qpos_adr, &qvel_adr, &o_xmat, &o_ref, &o_phase, &o_refp,
+                          &o_out))
+        return NULL;
+    buf_t b[6] = {{0}};
+    if (borrow(o_state, &b[0], "d", -1, 0, "state") || borrow(o_xmat, &b[1], "d", -1, 0, "xmat") ||
+        borrow(o_phase, &b[2], "d", -1, 0, "phase")) {
+        release(b, 6);
+        return NULL;
+    }
+    const Py_ssize_t n = b[2].view.len / (Py_ssize_t)sizeof(double);
+    const Py_ssize_t nstate = n ? b[0].view.len / (Py_ssize_t)sizeof(double) / n : 0;
+    const Py_ssize_t nx = n ? b[1].view.len / (Py_ssize_t)sizeof(double) / n : 0;
+    if (borrow(o_ref, &b[3], "d", n * NJ, 0, "ref_q") || borrow(o_refp, &b[4], "d", n * 4, 0, "ref_pelvis") ||
+        borrow(o_out, &b[5], "d", n * OBS, 1, "out")) {
+        release(b, 6);
+        return NULL;
+    }
+    if (n * nstate * (Py_ssize_t)sizeof(double) != b[0].view.len || qpos_adr < 0 || qvel_adr < 0 ||
+        qpos_adr + 7 + NJ > nstate || qvel_adr + 6 + NJ > nstate || nx < 18 || n * nx * (Py_ssize_t)sizeof(double) != b[1].view.len) {
+        release(b, 6);
+        PyErr_SetString(PyExc_ValueError, "observation_rows: state (n x nstate) and xmat (n x nbody x 9) do not match");
+        return NULL;
+    }
+    const double *state = b[0].view.buf, *xmat = b[1].view.buf, *phase = b[2].view.buf, *ref = b[3].view.buf,
+                 *refp = b[4].view.buf;
+    double *out = b[5].view.buf;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *row = state + i * nstate;
+        observe_one(row + qpos_adr, row + qvel_adr, xmat + i * nx + 9, ref + i * NJ, phase[i], refp + 4 * i,
+                    out + i * OBS);
     }
     release(b, 6);
     Py_RETURN_NONE;
@@ -230,6 +275,44 @@ static PyObject *mlp(PyObject *self, PyObject *args) {
  * state is finite, no speed exceeds max_speed and the pelvis is above min_height; time never goes
  * back; no fall or leg-collision sensor fires. GaitEvents.scan skips its full (numpy) analysis of
  * such a block, which would find nothing in it. */
+/* The first pass over n physics steps (whole intervals of sub): appends each foot-contact change
+ * as (step, foot, loaded) to changes (when not NULL; in_contact is updated); returns 1 when a fall,
+ * collision or divergence may be in the block, 0 when not, -1 on a Python error. */
+static int first_pass(const double *sens, const double *state, Py_ssize_t n, Py_ssize_t ns, Py_ssize_t nx, int sub,
+                      int nq, int nv, double first_time, double dt, double contact_n, int in_contact[2],
+                      double max_speed, double min_height, PyObject *changes, int *nchanges) {
+    const int foot_col[2] = {SENS_R_VERTICAL, SENS_L_VERTICAL};
+    int other = 0;
+    *nchanges = 0;
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const double *s = sens + k * ns, *x = state + k * nx;
+        if (x[0] < first_time + (k + 0.5) * dt) other = 1; /* MuJoCo reset the state: time went back */
+        for (int f = 0; f < 2; f++) {
+            const int loaded = s[foot_col[f]] < -contact_n;
+            if (loaded != in_contact[f]) {
+                in_contact[f] = loaded;
+                (*nchanges)++;
+                if (changes) {
+                    PyObject *c = Py_BuildValue("(nii)", k, f, loaded);
+                    int bad = !c || PyList_Append(changes, c) != 0;
+                    Py_XDECREF(c);
+                    if (bad) return -1;
+                }
+            }
+        }
+        for (Py_ssize_t c = SENS_FALL_START; c <= SENS_LEGS; c++)
+            if (s[c] != 0.0) other = 1; /* a fall or leg-collision sensor (or a NaN) */
+        if ((k + 1) % sub == 0) { /* an interval's end */
+            for (int i = 0; i < nq + nv; i++)
+                if (!isfinite(x[1 + i])) other = 1;
+            for (int i = 0; i < nv; i++)
+                if (fabs(x[1 + nq + i]) > max_speed) other = 1;
+            if (x[2] < min_height) other = 1; /* qpos[1]: pelvis height */
+        }
+    }
+    return other;
+}
+
 static PyObject *scan_block(PyObject *self, PyObject *args) {
     PyObject *o_sens, *o_state;
     int sub, nq, nv, in_contact[2];
@@ -250,37 +333,63 @@ static PyObject *scan_block(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "scan_block: expected sens and state blocks of whole intervals");
         return NULL;
     }
-    const Py_ssize_t n = b[0].view.shape[0], ns = b[0].view.shape[1], nx = b[1].view.shape[1];
-    const double *sens = b[0].view.buf, *state = b[1].view.buf;
-    const int foot_col[2] = {SENS_R_VERTICAL, SENS_L_VERTICAL};
     PyObject *changes = PyList_New(0);
-    int other = 0;
-    for (Py_ssize_t k = 0; k < n && changes; k++) {
-        const double *s = sens + k * ns, *x = state + k * nx;
-        if (x[0] < first_time + (k + 0.5) * dt) other = 1; /* MuJoCo reset the state: time went back */
-        for (int f = 0; f < 2; f++) {
-            const int loaded = s[foot_col[f]] < -contact_n;
-            if (loaded != in_contact[f]) {
-                in_contact[f] = loaded;
-                PyObject *c = Py_BuildValue("(nii)", k, f, loaded);
-                if (!c || PyList_Append(changes, c) != 0) Py_CLEAR(changes);
-                Py_XDECREF(c);
-                if (!changes) break;
-            }
-        }
-        for (Py_ssize_t c = SENS_FALL_START; c <= SENS_LEGS; c++)
-            if (s[c] != 0.0) other = 1; /* a fall or leg-collision sensor (or a NaN) */
-        if ((k + 1) % sub == 0) { /* an interval's end */
-            for (int i = 0; i < nq + nv; i++)
-                if (!isfinite(x[1 + i])) other = 1;
-            for (int i = 0; i < nv; i++)
-                if (fabs(x[1 + nq + i]) > max_speed) other = 1;
-            if (x[2] < min_height) other = 1; /* qpos[1]: pelvis height */
-        }
-    }
+    int nchanges = 0;
+    int other = changes ? first_pass(b[0].view.buf, b[1].view.buf, b[0].view.shape[0], b[0].view.shape[1],
+                                     b[1].view.shape[1], sub, nq, nv, first_time, dt, contact_n, in_contact, max_speed,
+                                     min_height, changes, &nchanges)
+                        : -1;
     release(b, 2);
-    if (!changes) return NULL;
+    if (other < 0) {
+        Py_XDECREF(changes);
+        return NULL;
+    }
     return Py_BuildValue("(NN)", PyBool_FromLong(other), changes);
+}
+
+/* quiet_intervals(sens, state, sub, nq, nv, first_times, in_contact, dt, contact_n, max_speed,
+ * min_height): the first pass over one interval of each of n simulations (sens n x sub x ns, state
+ * n x sub x nx, first_times (n) the time before each interval, in_contact (n x 2) bytes, each
+ * foot's contact before it); a list of n bools, True where the interval has no contact change and
+ * nothing else to look at. */
+static PyObject *quiet_intervals(PyObject *self, PyObject *args) {
+    PyObject *o_sens, *o_state, *o_times, *o_contact;
+    int sub, nq, nv;
+    double dt, contact_n, max_speed, min_height;
+    if (!PyArg_ParseTuple(args, "OOiiiOOdddd", &o_sens, &o_state, &sub, &nq, &nv, &o_times, &o_contact, &dt,
+                          &contact_n, &max_speed, &min_height))
+        return NULL;
+    buf_t b[4] = {{0}};
+    if (borrow(o_sens, &b[0], "d", -1, 0, "sens") || borrow(o_state, &b[1], "d", -1, 0, "state") ||
+        borrow(o_times, &b[2], "d", -1, 0, "first_times")) {
+        release(b, 4);
+        return NULL;
+    }
+    const Py_ssize_t n = b[2].view.len / (Py_ssize_t)sizeof(double);
+    if (borrow(o_contact, &b[3], "B", 2 * n, 0, "in_contact")) {
+        release(b, 4);
+        return NULL;
+    }
+    int ok = b[0].view.ndim == 3 && b[1].view.ndim == 3 && b[0].view.shape[0] == n && b[1].view.shape[0] == n &&
+             b[0].view.shape[1] == sub && b[1].view.shape[1] == sub && b[0].view.shape[2] > SENS_LEGS && nq > 2 &&
+             nv > 0 && b[1].view.shape[2] >= 1 + nq + nv;
+    if (!ok) {
+        release(b, 4);
+        PyErr_SetString(PyExc_ValueError, "quiet_intervals: expected sens and state of one interval per simulation");
+        return NULL;
+    }
+    const Py_ssize_t ns = b[0].view.shape[2], nx = b[1].view.shape[2];
+    const double *sens = b[0].view.buf, *state = b[1].view.buf, *times = b[2].view.buf;
+    const unsigned char *contact = b[3].view.buf;
+    PyObject *out = PyList_New(n);
+    for (Py_ssize_t i = 0; out && i < n; i++) {
+        int feet[2] = {contact[2 * i] != 0, contact[2 * i + 1] != 0}, nchanges;
+        int other = first_pass(sens + i * sub * ns, state + i * sub * nx, sub, ns, nx, sub, nq, nv, times[i], dt,
+                               contact_n, feet, max_speed, min_height, NULL, &nchanges);
+        PyList_SET_ITEM(out, i, PyBool_FromLong(!other && !nchanges));
+    }
+    release(b, 4);
+    return out;
 }
 
 /* hermite(y, dy, phase, tx_column, stride_length, out): CurveSet.targets, the cubic Hermite
@@ -334,8 +443,10 @@ static PyObject *hermite(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"observation", observation, METH_VARARGS, "Policy observation of the current state into out (85,)."},
+    {"observation_rows", observation_rows, METH_VARARGS, "Policy observations of a batch's simulations into out (n x 85)."},
     {"mlp", mlp, METH_VARARGS, "Deterministic MLP policy action of one observation into out."},
     {"hermite", hermite, METH_VARARGS, "Cubic Hermite interpolation of a periodic curve table."},
+    {"quiet_intervals", quiet_intervals, METH_VARARGS, "Which simulations' last interval has no gait event to look at."},
     {"scan_block", scan_block, METH_VARARGS, "Foot contact changes in a block of control intervals, and whether "
                                               "anything else may have happened."},
     {NULL, NULL, 0, NULL},

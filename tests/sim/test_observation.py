@@ -57,3 +57,17 @@ def test_observation_rejects_bad_buffers():
         sim.observation(np.zeros(22), 0.0)
     with pytest.raises(TypeError, match="out: expected a C-contiguous writable array"):
         sim.observation(np.zeros(23), 0.0, out=np.zeros(170)[::2])
+
+
+def test_observation_rows_rejects_mismatched_rows():
+    from gaitpredict import _native
+
+    state, xmat = np.zeros((4, 267)), np.zeros((4, 21, 9))
+    args = (np.zeros((4, 23)), np.zeros(4), np.zeros((4, 4)), np.zeros((4, 85)))
+    _native.observation_rows(state, 1, 31, xmat, *args)  # well formed
+    with pytest.raises(ValueError, match="do not match"):
+        _native.observation_rows(np.zeros((4, 40)), 1, 31, xmat, *args)  # qvel beyond the row
+    with pytest.raises(ValueError, match="do not match"):
+        _native.observation_rows(state, 1, 31, xmat[:3], *args)
+    with pytest.raises(ValueError, match="ref_q: expected 92 values"):
+        _native.observation_rows(state, 1, 31, xmat, np.zeros((3, 23)), *args[1:])

@@ -167,6 +167,43 @@ def test_first_pass_flags_every_event():
         _native.scan_block(sens[:20], state[:20], sub, nq, nv, 0.0, dt, 20.0, True, True, 100.0, 0.55)
 
 
+def test_quiet_intervals_agree_with_the_first_pass():
+    """The group version of the first pass: an interval is quiet exactly when the first pass finds
+    no contact change and nothing else, each simulation with its own feet and start time."""
+    from gaitpredict import _native
+
+    sim = Simulator()
+    nq, nv, sub, dt = sim.model.nq, sim.model.nv, 16, sim.dt
+    rng = np.random.default_rng(0)
+    sens, state, firsts, feet = [], [], [], []
+    for i in range(40):
+        first = 100 + 16 * i
+        se = np.zeros((sub, sim.model.nsensordata))
+        se[:, [2, 6]] = -500.0  # both feet loaded
+        x = np.zeros((sub, sim.nstate))
+        x[:, 0] = (first + 1 + np.arange(sub)) * dt
+        x[:, 2] = 0.9
+        kind = i % 5
+        if kind == 1:
+            se[rng.integers(sub):, 6] = -5.0  # the left foot lifts
+        elif kind == 2:
+            se[rng.integers(sub), 8 + rng.integers(7)] = 1.0  # a fall or collision sensor
+        elif kind == 3:
+            x[-1, 1 + nq + rng.integers(nv)] = 500.0  # an exploding speed
+        contact = (True, bool(rng.integers(2))) if kind == 4 else (True, True)
+        sens.append(se), state.append(x), firsts.append(first * dt), feet.append(contact)
+        expected = _native.scan_block(se, x, sub, nq, nv, first * dt, dt, 20.0, *contact, 100.0, 0.55) == (False, [])
+        got = _native.quiet_intervals(se[None], x[None], sub, nq, nv, np.array([first * dt]),
+                                      np.array([contact], np.uint8), dt, 20.0, 100.0, 0.55)
+        assert got == [expected]
+    many = _native.quiet_intervals(np.array(sens), np.array(state), sub, nq, nv, np.array(firsts),
+                                   np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)
+    assert many == [(i % 5 == 0) or (i % 5 == 4 and feet[i][1]) for i in range(40)]
+    with pytest.raises(ValueError, match="one interval per simulation"):
+        _native.quiet_intervals(np.array(sens)[:, :8].copy(), np.array(state)[:, :8].copy(), sub, nq, nv, np.array(firsts),
+                                np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)
+
+
 def test_rollout_roundtrip_and_cycles(tmp_path, sim, library):
     r = sim.run(library[0], cycles=1)
     r.save(tmp_path / "r.npz")

@@ -124,9 +124,7 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     terminated = np.array([fl in _TERMINAL for fl in failures])
     truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
     reward = np.where(terminated, 0.0, t["total"])
-    obs = np.empty((len(envs), first.sim.obs_size))
-    for e, o in zip(envs, obs):
-        e.sim.observe(o)
+    obs = Simulator.observe_group(sims, np.empty((len(envs), first.sim.obs_size)))
     return obs, reward, terminated, truncated, t, failures
 
 

@@ -236,6 +236,24 @@ class _Batch(_Physics):
         self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
                                                                             "actuator_force"))
 
+        # where qpos and qvel sit in a state row (for the compiled observation of all rows)
+        self.qpos_adr = b._b.state_component(int(mujoco.mjtState.mjSTATE_QPOS))[0]
+        self.qvel_adr = b._b.state_component(int(mujoco.mjtState.mjSTATE_QVEL))[0]
+        self._obs_inputs = (np.empty((n, 23)), np.empty(n), np.empty((n, 4)))
+
+    def observe_all(self, sims: list[Simulator], out: np.ndarray) -> None:
+        """The observations of all simulations (``sims`` in slot order) into ``out`` (n x 85), as
+        ``Simulator.observe`` gives them one by one, in one compiled call."""
+        ref_q, phase, ref_pelvis = self._obs_inputs
+        for j, sim in enumerate(sims):
+            i = sim.steps
+            if i >= sim._targets_ready:
+                sim._extend_targets(i + 1)
+            ref_q[j] = sim.targets[i]
+            phase[j] = float(sim.phases[i]) % 1.0
+            ref_pelvis[j] = sim.ref_pelvis[i // sim.cfg.control_substeps]
+        _native.observation_rows(self.batch.state, self.qpos_adr, self.qvel_adr, self.xmat, ref_q, phase, ref_pelvis, out)
+
     def load(self, i: int, data: mujoco.MjData) -> None:
         mujoco.mj_getState(self.model, data, self.batch.state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
         self.batch._b.forward(np.array([i], np.int32), int(mujoco.mjtStage.mjSTAGE_POS))
@@ -408,6 +426,14 @@ class Simulator:
             control, state, sens = control[run], state[run], sens[run]
             failed = physics.rollout(np.array([slots[j] for j in run], np.int32), control, state, sens)
         stepped = [False] * len(sims)
+        quiet = [False] * len(sims)
+        if run:  # the gait events' first pass over every interval at once: most have none to look at
+            cfg, first = sims[0].cfg, np.array([sims[j].steps * sims[j].dt for j in run])
+            feet = np.array([(sims[j].tracker.in_contact["r"], sims[j].tracker.in_contact["l"]) for j in run], np.uint8)
+            nq, nv = sims[0].model.nq, sims[0].model.nv
+            for j, q in zip(run, _native.quiet_intervals(sens, state, sub, nq, nv, first, feet, sims[0].dt,
+                                                         cfg.contact_threshold_n, cfg.max_speed, cfg.min_pelvis_height_m)):
+                quiet[j] = q
         for r, j in enumerate(run):
             sim = sims[j]
             if failed and physics.failed(sim._slot):
@@ -417,7 +443,7 @@ class Simulator:
             sim._sens_blocks[k, 0] = sens[r]
             sim._stepped(k)
             stepped[j] = True
-        return [sim._events_after(done) for sim, done in zip(sims, stepped)]
+        return [sim._quiet_interval() if q and done else sim._events_after(done) for sim, done, q in zip(sims, stepped, quiet)]
 
     @staticmethod
     def group_state(sims: list[Simulator]) -> tuple[np.ndarray, ...]:
@@ -428,6 +454,28 @@ class Simulator:
         rows = [s._slot for s in sims]
         sel = slice(None) if rows == list(range(p.n)) else rows
         return p.qpos[sel], p.qvel[sel], p.xpos[sel], p.xmat[sel], p.com[sel], p.force[sel]
+
+    @staticmethod
+    def observe_group(sims: list[Simulator], out: np.ndarray) -> np.ndarray:
+        """``observe`` of simulators of one group, in slot order, into ``out`` (n x obs_size)."""
+        p = sims[0]._physics
+        if isinstance(p, _Batch) and len(sims) == p.n:
+            p.observe_all(sims, out)
+        else:
+            for sim, o in zip(sims, out):
+                sim.observe(o)
+        return out
+
+    def _quiet_interval(self) -> str:
+        """The events after an interval whose first pass found nothing (``quiet_intervals``): only
+        a stall can end the run there."""
+        sub, tr = self.cfg.control_substeps, self.tracker
+        strikes = tr.heel_strikes_s["r"]
+        if self._scanned == self.steps - sub and tr._stall(self._scanned, 1, sub, self.curves.stride_time_s,
+                                                           strikes[-1] if strikes else 0.0) is None:
+            self._scanned = self.steps
+            return self.failure
+        return self._events_after(True)
 
     def _events_after(self, stepped: bool) -> str:
         if stepped:
