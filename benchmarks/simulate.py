@@ -26,6 +26,7 @@ from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parent / "results" / "simulate.json"
 REPEATS = 15
+BATCH_REPEATS = 5
 
 
 def random_policy(seed: int = 0) -> NumpyPolicy:
@@ -113,9 +114,12 @@ def main() -> None:
     simulated = runs[0][2]
     with mp.get_context("spawn").Pool(2) as pool:
         pool.map(one_simulation, range(2))
-        t0 = time.perf_counter()
-        pool.map(one_simulation, range(8))
-        batch_wall = time.perf_counter() - t0
+        batch_walls = []
+        for _ in range(BATCH_REPEATS):
+            t0 = time.perf_counter()
+            pool.map(one_simulation, range(8))
+            batch_walls.append(time.perf_counter() - t0)
+    batch_wall = statistics.median(batch_walls)
     result = {
         "what": "15-cycle simulation of a stiff-knee candidate (modified C0-1 curves, table rebuilt) with the "
                 f"{_POLICY_NAME} at 31.25 Hz, physics 500 Hz, events and logging on; "
@@ -131,7 +135,7 @@ def main() -> None:
         "policy_mlp_us_per_control_step": {
             "inside_the_loop": round((wall - statistics.median(replayed)) / (nstep // _SIM.cfg.control_substeps) * 1e6, 1),
             "alone": round(mlp_alone_us, 1)},
-        "batched_2_cores": {"simulations": 8, "wall_s": round(batch_wall, 3),
+        "batched_2_cores": {"simulations": 8, "repeats": BATCH_REPEATS, "wall_s_median": round(batch_wall, 3),
                             "simulations_per_s": round(8 / batch_wall, 2),
                             "real_time_factor_total": round(8 * simulated / batch_wall, 1)},
         "targets": {"real_time_factor_min": 40, "ratio_to_bare_max": 1.15},
