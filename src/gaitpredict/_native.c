@@ -266,15 +266,6 @@ static PyObject *mlp(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-/* scan_block(sens, state, sub, nq, nv, first_time, dt, contact_n, in_contact_r, in_contact_l,
- *            max_speed, min_height) -> (other_events, contact_changes)
- * A block of whole control intervals: sensor rows and full physics state rows (time, qpos, qvel,
- * ...). contact_changes: (row, foot, loaded) wherever a foot's contact (vertical force beyond
- * contact_n; foot 0 right, 1 left) differs from the row before (from in_contact_* before the
- * first). other_events is False when nothing else can have happened: at every interval's end the
- * state is finite, no speed exceeds max_speed and the pelvis is above min_height; time never goes
- * back; no fall or leg-collision sensor fires. GaitEvents.scan skips its full (numpy) analysis of
- * such a block, which would find nothing in it. */
 /* The first pass over n physics steps (whole intervals of sub): appends each foot-contact change
  * as (step, foot, loaded) to changes (when not NULL; in_contact is updated); returns 1 when a fall,
  * collision or divergence may be in the block, 0 when not, -1 on a Python error. */
@@ -313,6 +304,15 @@ static int first_pass(const double *sens, const double *state, Py_ssize_t n, Py_
     return other;
 }
 
+/* scan_block(sens, state, sub, nq, nv, first_time, dt, contact_n, in_contact_r, in_contact_l,
+ *            max_speed, min_height) -> (other_events, contact_changes)
+ * A block of whole control intervals: sensor rows and full physics state rows (time, qpos, qvel,
+ * ...). contact_changes: (row, foot, loaded) wherever a foot's contact (vertical force beyond
+ * contact_n; foot 0 right, 1 left) differs from the row before (from in_contact_* before the
+ * first). other_events is False when nothing else can have happened: at every interval's end the
+ * state is finite, no speed exceeds max_speed and the pelvis is above min_height; time never goes
+ * back; no fall or leg-collision sensor fires. GaitEvents.scan skips its full (numpy) analysis of
+ * such a block, which would find nothing in it. */
 static PyObject *scan_block(PyObject *self, PyObject *args) {
     PyObject *o_sens, *o_state;
     int sub, nq, nv, in_contact[2];

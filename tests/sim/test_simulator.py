@@ -176,20 +176,22 @@ def test_quiet_intervals_agree_with_the_first_pass():
     nq, nv, sub, dt = sim.model.nq, sim.model.nv, 16, sim.dt
     rng = np.random.default_rng(0)
     sens, state, firsts, feet = [], [], [], []
-    for i in range(40):
+    for i in range(48):
         first = 100 + 16 * i
         se = np.zeros((sub, sim.model.nsensordata))
         se[:, [2, 6]] = -500.0  # both feet loaded
         x = np.zeros((sub, sim.nstate))
         x[:, 0] = (first + 1 + np.arange(sub)) * dt
         x[:, 2] = 0.9
-        kind = i % 5
+        kind = i % 6
         if kind == 1:
             se[rng.integers(sub):, 6] = -5.0  # the left foot lifts
         elif kind == 2:
             se[rng.integers(sub), 8 + rng.integers(7)] = 1.0  # a fall or collision sensor
         elif kind == 3:
             x[-1, 1 + nq + rng.integers(nv)] = 500.0  # an exploding speed
+        elif kind == 5:
+            x[rng.integers(sub):, 0] = 0.0  # MuJoCo reset the state: time went back
         contact = (True, bool(rng.integers(2))) if kind == 4 else (True, True)
         sens.append(se), state.append(x), firsts.append(first * dt), feet.append(contact)
         expected = _native.scan_block(se, x, sub, nq, nv, first * dt, dt, 20.0, *contact, 100.0, 0.55) == (False, [])
@@ -198,7 +200,7 @@ def test_quiet_intervals_agree_with_the_first_pass():
         assert got == [expected]
     many = _native.quiet_intervals(np.array(sens), np.array(state), sub, nq, nv, np.array(firsts),
                                    np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)
-    assert many == [(i % 5 == 0) or (i % 5 == 4 and feet[i][1]) for i in range(40)]
+    assert many == [(i % 6 == 0) or (i % 6 == 4 and feet[i][1]) for i in range(48)]
     with pytest.raises(ValueError, match="one interval per simulation"):
         _native.quiet_intervals(np.array(sens)[:, :8].copy(), np.array(state)[:, :8].copy(), sub, nq, nv, np.array(firsts),
                                 np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)

@@ -246,12 +246,7 @@ class _Batch(_Physics):
         ``Simulator.observe`` gives them one by one, in one compiled call."""
         ref_q, phase, ref_pelvis = self._obs_inputs
         for j, sim in enumerate(sims):
-            i = sim.steps
-            if i >= sim._targets_ready:
-                sim._extend_targets(i + 1)
-            ref_q[j] = sim.targets[i]
-            phase[j] = float(sim.phases[i]) % 1.0
-            ref_pelvis[j] = sim.ref_pelvis[i // sim.cfg.control_substeps]
+            ref_q[j], phase[j], ref_pelvis[j] = sim._observation_inputs()
         _native.observation_rows(self.batch.state, self.qpos_adr, self.qvel_adr, self.xmat, ref_q, phase, ref_pelvis, out)
 
     def load(self, i: int, data: mujoco.MjData) -> None:
@@ -398,11 +393,16 @@ class Simulator:
 
     def observe(self, out: np.ndarray | None = None) -> np.ndarray:
         """The observation now (``observation`` with this run's targets and phase)."""
+        ref_q, phase, ref_pelvis = self._observation_inputs()
+        return self.observation(ref_q, phase, out, ref_pelvis)
+
+    def _observation_inputs(self) -> tuple[np.ndarray, float, np.ndarray]:
+        """What the observation now compares the state with: the target, the phase in [0, 1) and
+        the reference pelvis (up-axis, height)."""
         i = self.steps
         if i >= self._targets_ready:
             self._extend_targets(i + 1)
-        return self.observation(self.targets[i], float(self.phases[i]) % 1.0, out,
-                                self.ref_pelvis[i // self.cfg.control_substeps])
+        return self.targets[i], float(self.phases[i]) % 1.0, self.ref_pelvis[i // self.cfg.control_substeps]
 
     def advance(self, correction: np.ndarray) -> str:
         """Run one control interval with a joint-target ``correction`` (23,) in rad and its gait
@@ -413,10 +413,8 @@ class Simulator:
     def advance_group(sims: list[Simulator], corrections: np.ndarray) -> list[str]:
         """``advance`` for simulators of one ``group``, in slot order, with their physics in one
         MuJoCo call; ``corrections`` (n x 23)."""
-        physics, sub = sims[0]._physics, sims[0].cfg.control_substeps
-        slots = [s._slot for s in sims]
-        if any(b <= a for a, b in zip(slots, slots[1:])) or any(s._physics is not physics for s in sims):
-            raise ValueError("advance_group needs simulators of one group, in slot order")
+        physics, slots = Simulator._group_slots(sims)
+        sub = sims[0].cfg.control_substeps
         control, state, sens = physics.buffers(len(sims), sub)
         ok = [s._controls(c, u) for s, c, u in zip(sims, corrections, control)]
         run, failed = [j for j, good in enumerate(ok) if good], 0
@@ -426,14 +424,8 @@ class Simulator:
             control, state, sens = control[run], state[run], sens[run]
             failed = physics.rollout(np.array([slots[j] for j in run], np.int32), control, state, sens)
         stepped = [False] * len(sims)
-        quiet = [False] * len(sims)
-        if run:  # the gait events' first pass over every interval at once: most have none to look at
-            cfg, first = sims[0].cfg, np.array([sims[j].steps * sims[j].dt for j in run])
-            feet = np.array([(sims[j].tracker.in_contact["r"], sims[j].tracker.in_contact["l"]) for j in run], np.uint8)
-            nq, nv = sims[0].model.nq, sims[0].model.nv
-            for j, q in zip(run, _native.quiet_intervals(sens, state, sub, nq, nv, first, feet, sims[0].dt,
-                                                         cfg.contact_threshold_n, cfg.max_speed, cfg.min_pelvis_height_m)):
-                quiet[j] = q
+        quiet = Simulator._quiet_intervals([sims[j] for j in run], state, sens) if run else []
+        quiet = dict(zip(run, quiet))
         for r, j in enumerate(run):
             sim = sims[j]
             if failed and physics.failed(sim._slot):
@@ -443,23 +435,42 @@ class Simulator:
             sim._sens_blocks[k, 0] = sens[r]
             sim._stepped(k)
             stepped[j] = True
-        return [sim._quiet_interval() if q and done else sim._events_after(done) for sim, done, q in zip(sims, stepped, quiet)]
+        return [sim._quiet_interval() if done and quiet[j] else sim._events_after(done)
+                for j, (sim, done) in enumerate(zip(sims, stepped))]
+
+    @staticmethod
+    def _group_slots(sims: list[Simulator]) -> tuple[_Physics, list[int]]:
+        """The group's physics and the simulators' rows in it; a ValueError unless they are of one
+        group, in slot order."""
+        physics, slots = sims[0]._physics, [s._slot for s in sims]
+        if any(b <= a for a, b in zip(slots, slots[1:])) or any(s._physics is not physics for s in sims):
+            raise ValueError("a group call needs simulators of one group, in slot order")
+        return physics, slots
+
+    @staticmethod
+    def _quiet_intervals(sims: list[Simulator], state: np.ndarray, sens: np.ndarray) -> list[bool]:
+        """Which of ``sims`` stepped an interval (``state``, ``sens``: n x sub x ...) in which the
+        gait events' first pass finds nothing to look at, all in one compiled call."""
+        first, cfg, m = sims[0], sims[0].cfg, sims[0].model
+        times = np.array([s.steps * s.dt for s in sims])  # before the interval
+        feet = np.array([(s.tracker.in_contact["r"], s.tracker.in_contact["l"]) for s in sims], np.uint8)
+        return _native.quiet_intervals(sens, state, cfg.control_substeps, m.nq, m.nv, times, feet, first.dt,
+                                       cfg.contact_threshold_n, cfg.max_speed, cfg.min_pelvis_height_m)
 
     @staticmethod
     def group_state(sims: list[Simulator]) -> tuple[np.ndarray, ...]:
         """(qpos, qvel, xpos, xmat, subtree_com, actuator_force), (n x ...) each, of simulators of
         one group: the state now, and what MuJoCo computed in the last physics step (as in an
         MjData after mj_step: kinematics one 2 ms step older than the state, servo torques)."""
-        p = sims[0]._physics
-        rows = [s._slot for s in sims]
+        p, rows = Simulator._group_slots(sims)
         sel = slice(None) if rows == list(range(p.n)) else rows
         return p.qpos[sel], p.qvel[sel], p.xpos[sel], p.xmat[sel], p.com[sel], p.force[sel]
 
     @staticmethod
     def observe_group(sims: list[Simulator], out: np.ndarray) -> np.ndarray:
         """``observe`` of simulators of one group, in slot order, into ``out`` (n x obs_size)."""
-        p = sims[0]._physics
-        if isinstance(p, _Batch) and len(sims) == p.n:
+        p, rows = Simulator._group_slots(sims)
+        if isinstance(p, _Batch) and rows == list(range(p.n)):
             p.observe_all(sims, out)
         else:
             for sim, o in zip(sims, out):
