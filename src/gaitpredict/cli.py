@@ -149,13 +149,25 @@ def _library_cycle(k: int):
 
 def cmd_simulate(args) -> int:
     from gaitpredict import config as config_util
+    from gaitpredict.sim import realism as R
     from gaitpredict.sim.simulator import SimConfig, Simulator
 
     cfg = config_util.override(SimConfig(), args.set)
     curves = _library_cycle(args.cycle)
     policy = _policy_arg(args.policy)
-    r = Simulator(cfg).run(curves, start_phase=args.phase, cycles=args.cycles, policy=policy)
-    summary = {"cycle": curves.name, "policy": args.policy or "none"} | r.summary()
+    sim = Simulator(cfg)
+    r = sim.run(curves, start_phase=args.phase, cycles=args.cycles, policy=policy)
+    realism = R.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model)
+    summary = {"cycle": curves.name, "policy": args.policy or "none"} | r.summary() | {
+        "human_like": realism["human_like"], "realism_worst": realism.get("worst", {})}
+    if args.out:
+        from gaitpredict.report.export import write_opensim
+
+        out = Path(args.out)
+        files = write_opensim(out, r)
+        r.save(out / "rollout.npz")
+        (out / "realism.json").write_text(json.dumps(realism, indent=1))
+        summary["files"] = {k: str(v) for k, v in files.items()} | {"realism": str(out / "realism.json")}
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
@@ -194,6 +206,17 @@ def cmd_train(args) -> int:
     return 0
 
 
+def _realism_columns(real: dict) -> dict:
+    """The realism measures of one walk as table columns (worst cycle)."""
+    w = real.get("worst", {})
+    ds = w.get("double_support_pct", [float("nan")] * 2)
+    cols = {"flight %": w.get("flight_pct"), "double support %": f"{ds[0]:.1f}-{ds[1]:.1f}",
+            "GRF p95 BW": w.get("grf_p95_bw"), "GRF r corr": w.get("grf_corr_r"),
+            "onsets r/l": f"{w.get('onsets_r', 0):.0f}/{w.get('onsets_l', 0):.0f}",
+            "joint RMS deg": w.get("joint_rms_mean_deg")}
+    return {k: (round(v, 2) if isinstance(v, float) else v) for k, v in cols.items()}
+
+
 def cmd_evaluate_policy(args) -> int:
     from gaitpredict.policy.evaluation import evaluate_policy
 
@@ -207,9 +230,11 @@ def cmd_evaluate_policy(args) -> int:
         return 0
     if len(tables) == 1:
         table = tables[args.policy[0]]
-        _print_table([{k: v for k, v in row.items() if k != "failure_time_s"} for row in table["rows"]])
+        _print_table([{k: v for k, v in row.items() if k not in ("failure_time_s", "realism")}
+                      | _realism_columns(row["realism"]) for row in table["rows"]])
         print(f"training cycles walked {args.cycles} cycles: {table['train_success']}/{table['train_total']}; "
-              f"held out: {table['heldout_success']}/{table['heldout_total']}")
+              f"held out: {table['heldout_success']}/{table['heldout_total']}; "
+              f"human-like walks (every limit of sim.realism.LIMITS): {table['human_like']}/{len(table['rows'])}")
         return 0
     # several policies: the success matrix (cycles walked per C0 cycle)
     _print_table([{"policy": spec, "samples": t["samples"],
@@ -352,6 +377,8 @@ def _add_stage_commands(sub) -> None:
     s.add_argument("--policy", default=None, help="'shipped' or a policy .npz (default: open loop)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--video", default=None, help="render an mp4 offscreen")
+    s.add_argument("--out", default=None, metavar="DIR",
+                   help="write OpenSim files (kinematics .mot, GRF .mot + ExternalLoads .xml), the rollout and its realism")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="edit SimConfig")
     s.set_defaults(func=cmd_simulate)
 

@@ -79,18 +79,69 @@ def test_shipped_policy_walks_the_training_cycles():
     assert not failed, failed
 
 
-def test_stiff_knee_episodes_brace_the_knee_and_clip_the_reference(library):
+def test_variation_is_random_and_never_pairs_a_stop_with_its_joints_reference(library):
+    from gaitpredict.policy.env import EnvConfig, draw_variation
+
+    cfg = EnvConfig(variation_share=1.0)
+    rng = np.random.default_rng(3)
+    drawn = {"offsets": set(), "stops": set(), "weak": set()}
+    for _ in range(400):
+        curves, condition, what = draw_variation(library[0], cfg, rng)
+        assert len(what["offsets"]) + len(what["stops"]) + len(what["weak"]) >= cfg.min_varied
+        assert not set(what["stops"]) & set(what["offsets"])  # no device with the reference that suits it
+        changed = [n for j, n in enumerate(curves.coordinate_names)
+                   if not np.array_equal(curves.values[j], library[0].values[j])]
+        assert sorted(changed) == sorted(what["offsets"])
+        for name, lo, hi in condition.stops:  # one side of the range cut, inside the reference's range
+            ref = library[0].targets(np.linspace(0, 1, 64))[:, 6 + C.ACTUATED.index(name)]
+            assert (np.isinf(lo) != np.isinf(hi)) and (ref.min() < lo < ref.max() or ref.min() < hi < ref.max())
+        for k in drawn:
+            drawn[k] |= set(what[k])
+    # over many episodes every joint of both sides meets each kind of variation
+    assert drawn["stops"] == set(C.ACTUATED) and drawn["weak"] == set(C.ACTUATED)
+    assert drawn["offsets"] >= set(C.ACTUATED)
+
+
+def test_varied_episode_applies_its_condition_and_a_plain_one_clears_it(library):
     from gaitpredict.policy.env import EnvConfig, ImitationEnv
 
-    env = ImitationEnv(library[:1], EnvConfig(stiff_knee_share=1.0, stiff_knee_peak_deg=(20.0, 20.0),
-                                              stiff_knee_margin_deg=(5.0, 5.0)))
-    env.reset(seed=1)
-    knee = C.ACTUATED.index("knee_angle_r")
-    assert np.degrees(-env.sim.model.jnt_range[env.sim._knee, 0]) == pytest.approx(20.0)
-    assert np.degrees(-env.reference.table[:, knee].min()) <= 25.0 + 1e-6  # reference clipped at 20 + 5
-    plain = ImitationEnv(library[:1])
+    env = ImitationEnv(library[:1], EnvConfig(variation_share=1.0))
+    base = env.sim.model.jnt_range.copy(), env.sim.model.actuator_forcerange.copy()
+    for seed in range(20):
+        env.reset(seed=seed)
+        if env.variation["stops"] or env.variation["weak"]:
+            break
+    m = env.sim.model
+    assert not (np.array_equal(m.jnt_range, base[0]) and np.array_equal(m.actuator_forcerange, base[1]))
+    plain = ImitationEnv(library[:1], EnvConfig(variation_share=0.0), sim=env.sim)
     plain.reset(seed=1)
-    assert np.degrees(-plain.sim.model.jnt_range[plain.sim._knee, 0]) == pytest.approx(120.0, abs=0.01)
+    assert plain.variation is None
+    np.testing.assert_array_equal(m.jnt_range, base[0])
+    np.testing.assert_array_equal(m.actuator_forcerange, base[1])
+
+
+def test_shipped_policy_never_rehearsed_a_prediction_scenario():
+    """The training record of every stage of the shipped policy holds no scenario-specific
+    setting (no braced or stiff-knee episodes, no brace in every episode)."""
+    import json
+
+    from gaitpredict.policy.mlp import SHIPPED
+    from gaitpredict.policy.ship import scenario_specific_settings
+
+    record = json.loads(SHIPPED.with_name("training.json").read_text())
+    assert record["stages"], "the training record lists no stage"
+    for stage in record["stages"]:
+        assert scenario_specific_settings(stage["config"]) == [], stage["run"]
+        assert "stiff_knee" not in stage["command"] and "knee_brace" not in stage["command"]
+
+
+def test_scenario_specific_settings_are_named():
+    from gaitpredict.policy.ship import scenario_specific_settings
+
+    assert scenario_specific_settings({"env": {"stiff_knee_share": 0.6, "sim": {"knee_brace_deg": None}}}) == [
+        "env.stiff_knee_share"]
+    assert scenario_specific_settings({"env": {"sim": {"knee_brace_deg": 20.0}}}) == ["env.sim.knee_brace_deg"]
+    assert scenario_specific_settings({"env": {"variation_share": 0.5, "sim": {"knee_brace_deg": None}}}) == []
 
 
 def test_training_can_start_from_a_policy(tmp_path):

@@ -6,7 +6,13 @@ the floor (y = 0) on average over the C0 cycles posed by the measured coordinate
 offset between the lab's floor and the model's foot geometry. The model's toes are welded, so the
 feet touch the floor through the heel and the ball of the foot only: a welded toe tip would sink
 at toe-off, where the real foot bends at the toes and rolls over the ball.
-Regenerate with ``gaitpredict model calibrate`` (needs the falisse2019 dataset).
+
+Two forefoot spheres per foot sit ahead of the ball (``FOREFOOT_X``); each is set, on the ground-aligned
+reference library, so that its lowest point over every cycle sinks at most ``PENETRATION_M``: they
+carry the foot only at push-off, when the real foot rolls over its toes, and leave the alignment
+of the references unchanged.
+Regenerate with ``python -m gaitpredict.model.calibrate`` (heel and ball need the falisse2019
+dataset; the forefoot only the built-in library).
 """
 
 from __future__ import annotations
@@ -24,9 +30,12 @@ PENETRATION_M = 0.002
 
 _SPHERES = {"heel": ("heel_lat_r", "heel_med_r", "heel_lat_l", "heel_med_l"),
             "ball": ("ball_lat_r", "ball_med_r", "ball_lat_l", "ball_med_l")}
+_FOREFOOT = ("fore_lat_r", "fore_med_r", "fore_lat_l", "fore_med_l")
 
 
 MID_STANCE = (0.15, 0.35)
+#: Forefoot spheres: forward position in the calcaneus frame (m), and their half-spacing (m).
+FOREFOOT_X, FOREFOOT_Z = 0.20, 0.025
 
 
 def mid_stance_heights(cycles: list[GaitCycle], contacts: dict, cfg=skeleton.ModelConfig()) -> dict[str, float]:
@@ -58,6 +67,32 @@ def calibrate_contacts(cycles: list[GaitCycle], cfg=skeleton.ModelConfig(), iter
     return contacts
 
 
+def calibrate_forefoot(library, cfg=skeleton.ModelConfig()) -> dict:
+    """The contacts with forefoot spheres fitted to the reference ``library`` (CurveSets) (module
+    docstring): per sphere (lateral, medial; one height for both feet) the height offset at which
+    its lowest centre over all cycles and both feet is one radius less the penetration above the floor."""
+    from gaitpredict.sim import reference
+
+    contacts = dict(skeleton.figures()["contacts"])
+    contacts.update(fore_x=FOREFOOT_X, fore_z=FOREFOOT_Z, fore_y_lat=0.0, fore_y_med=0.0)
+    model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg, contacts=contacts))
+    data = mujoco.MjData(model)
+    grid = np.linspace(0.0, 1.0, 201)
+    ids = {k: [model.geom(f"fore_{k}_{s}").id for s in "rl"] for k in ("lat", "med")}
+    lowest = {k: np.inf for k in ids}
+    for curves in library:
+        qpos, _ = reference.reference_qpos_qvel(model, curves, grid)
+        for q in qpos:
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            for k, g in ids.items():
+                lowest[k] = min(lowest[k], min(float(data.geom_xpos[i][1]) for i in g))
+    # The calcaneus frame is nearly level at push-off's lowest point: a height shift is a y shift.
+    for k in ids:
+        contacts[f"fore_y_{k}"] = cfg.foot_sphere_radius_m - PENETRATION_M - lowest[k]
+    return contacts
+
+
 def write_contacts(contacts: dict) -> None:
     fig = skeleton.figures()
     fig["contacts"] = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in contacts.items()}
@@ -79,6 +114,7 @@ def ground_aligned(cycle: GaitCycle, cfg=skeleton.ModelConfig()) -> GaitCycle:
     model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg))
     data = mujoco.MjData(model)
     spheres = [model.geom(n).id for names in _SPHERES.values() for n in names]
+    spheres += [model.geom(n).id for n in _FOREFOOT if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0]
     r = cfg.foot_sphere_radius_m
     values = cycle.values.copy()
     j = C.index("pelvis_ty")
@@ -89,3 +125,10 @@ def ground_aligned(cycle: GaitCycle, cfg=skeleton.ModelConfig()) -> GaitCycle:
         values[k, j] -= lowest + PENETRATION_M
     return replace(cycle, values=values, info=replace(cycle.info, notes=cycle.info.notes + (
         "pelvis_ty aligned so the lowest foot contact sphere touches the floor",)))
+
+
+if __name__ == "__main__":
+    from gaitpredict.curves.curveset import default_library
+
+    write_contacts(calibrate_forefoot(default_library()))
+    print("forefoot contact spheres written to", skeleton.FIGURES)

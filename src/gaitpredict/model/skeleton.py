@@ -70,6 +70,11 @@ class ModelConfig:
     damping_factor: float = 1.4
     friction: float = 1.0
     foot_sphere_radius_m: float = 0.025
+    #: Foot-floor contact softness (MuJoCo solref: time constant s, damping ratio; solimp width m):
+    #: the heel pad and sole yield about a centimetre under body weight.
+    foot_solref_s: float = 0.01
+    foot_dampratio: float = 1.0
+    foot_solimp_width_m: float = 0.001
 
     def kp(self, group: str) -> float:
         return getattr(self, f"kp_{group}")
@@ -129,11 +134,19 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
         c = contacts
         # Two spheres under the heel and two under the ball of the foot (lateral, medial): a support
         # polygon about as wide as the foot, so the ankle and subtalar joints can balance sideways.
+        # Two more under the forefoot, ahead of the ball, set just clear of the floor in the reference
+        # except at push-off: the welded toes cannot roll, so without them the foot would leave the
+        # ground about 10 % of the cycle before the measured toe-off.
+        spheres = [(n, [c[f"{p}_x"], c[f"{p}_y"], sgn * z * c[f"{p}_z"]]) for n, p, sgn in (
+            ("heel_lat", "heel", 1), ("heel_med", "heel", -1), ("ball_lat", "ball", 1), ("ball_med", "ball", -1))]
+        if "fore_x" in c:
+            spheres += [(f"fore_{k}", [c["fore_x"], c[f"fore_y_{k}"], sgn * z * c["fore_z"]])
+                        for k, sgn in (("lat", 1), ("med", -1))]
         foot_geoms = "".join(
-            f'<geom name="{name}_{side}" type="sphere" pos="{_v([c[f"{part}_x"], c[f"{part}_y"], sgn * z * c[f"{part}_z"]])}" '
-            f'size="{r_foot}" contype="{_FEET}" conaffinity="{_FLOOR}" material="foot"/>'
-            for name, part, sgn in (("heel_lat", "heel", 1), ("heel_med", "heel", -1), ("ball_lat", "ball", 1),
-                                    ("ball_med", "ball", -1))
+            f'<geom name="{name}_{side}" type="sphere" pos="{_v(pos)}" size="{r_foot}" contype="{_FEET}" '
+            f'conaffinity="{_FLOOR}" solref="{cfg.foot_solref_s:.6g} {cfg.foot_dampratio:.6g}" '
+            f'solimp="0.9 0.95 {cfg.foot_solimp_width_m:.6g}" material="foot"/>'
+            for name, pos in spheres
         ) + (f'<geom name="sole_{side}" type="box" pos="{_v([0.09, c["heel_y"], 0])}" size="0.1 0.012 0.04" '
              'contype="0" conaffinity="0" material="body"/>')
         return (
@@ -196,6 +209,11 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
         sensors.append(f'<contact name="fall_{body}" body1="{body}" geom2="floor" data="found"/>')
     sensors.append('<contact name="fall_upper" subtree1="torso" geom2="floor" data="found"/>')
     sensors.append('<contact name="legs" subtree1="femur_r" subtree2="femur_l" data="found"/>')
+    # Where each foot's net ground force acts (the centre of pressure on the flat floor) and the
+    # remaining torque about it: the ground reaction for OpenSim's external loads.
+    for side in "rl":
+        sensors.append(f'<contact name="grf_point_{side}" subtree1="calcn_{side}" geom2="floor" data="torque pos" '
+                       'reduce="netforce"/>')
     out.append(f"""<mujoco model="gaitpredict_subject1">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{cfg.timestep_s}" gravity="0 -9.81 0" integrator="implicitfast" cone="pyramidal"/>

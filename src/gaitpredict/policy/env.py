@@ -7,13 +7,15 @@ every actuated joint's target, in [-1, 1] (scaled by ``SimConfig.max_correction_
 episode draws a training cycle and a start phase at random (reference state initialisation) and
 ends early on a fall or a leg collision.
 
-Augmentation (``stiff_knee_share`` > 0): that share of the episodes walks with a right-knee brace
-(flexion stopped at an angle drawn in ``stiff_knee_peak_deg``) and tracks a stiff-knee variant of
-the drawn cycle: the right knee's control values clipped at the brace angle plus a margin drawn in
-``stiff_knee_margin_deg``, and the other coordinates of the stiff-knee modification space offset
-at random within ``stiff_knee_offset_share`` of their bounds. A policy trained so has met the
-brace and the references the stiff-knee prediction proposes, and learnt compensations that keep
-them walking.
+Variation (``variation_share`` > 0): that share of the episodes varies the body and the reference
+at random, with nothing specific to any prediction scenario: control values of a few random
+coordinates (any actuated joint, pelvis list and height) offset at random; joint stops that cut one
+side of a few random joints' reference range; torque limits lowered on a few random joints; a
+random segment heavier or lighter. Each kind is drawn on joints of its own (a stop never comes with
+an offset of the same joint's reference, so no episode presents a device together with the
+reference change that would suit it), on either side, and every varied episode changes at least
+``min_varied`` joints: the controller learns to carry modified references and a constrained body in
+general, never one condition that a prediction then asks about.
 """
 
 from __future__ import annotations
@@ -23,9 +25,11 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
+from gaitpredict import coordinates as C
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
-from gaitpredict.sim.simulator import SimConfig, Simulator
+from gaitpredict.sim import realism
+from gaitpredict.sim.simulator import Condition, SimConfig, Simulator
 
 
 @dataclass(frozen=True)
@@ -36,14 +40,66 @@ class EnvConfig:
     reward: R.RewardConfig = field(default_factory=R.RewardConfig)
     #: Longest episode (s); about 9 gait cycles.
     episode_s: float = 10.0
-    #: Share of episodes on a random stiff-knee variant of the drawn cycle (0: plain imitation).
-    stiff_knee_share: float = 0.0
-    #: Range of the brace angle (deg of right-knee flexion).
-    stiff_knee_peak_deg: tuple[float, float] = (15.0, 35.0)
-    #: Range of the reference knee's peak flexion beyond the brace angle (deg).
-    stiff_knee_margin_deg: tuple[float, float] = (0.0, 20.0)
-    #: The other stiff-knee coordinates move uniformly within this share of their bounds.
-    stiff_knee_offset_share: float = 0.3
+    #: Share of episodes with random variation (0: plain imitation of the cycles).
+    variation_share: float = 0.0
+    #: Coordinates whose control values are offset, how many (low, high inclusive).
+    offset_count: tuple[int, int] = (2, 5)
+    #: Largest offset of a control value: angles (deg), pelvis height (m).
+    offset_deg: float = 8.0
+    offset_m: float = 0.02
+    #: Joints with a stop, how many; each stop cuts this share range of one side of the joint's
+    #: reference range over the cycle.
+    stop_count: tuple[int, int] = (0, 2)
+    stop_cut: tuple[float, float] = (0.1, 0.6)
+    #: Joints with a lowered torque limit, how many, and the fraction of the model's limit.
+    weak_count: tuple[int, int] = (0, 2)
+    weak_scale: tuple[float, float] = (0.3, 1.0)
+    #: Segments whose mass scales, how many, and the factor.
+    mass_count: tuple[int, int] = (0, 1)
+    mass_scale: tuple[float, float] = (0.8, 1.4)
+    #: A varied episode changes at least this many joints (offsets, stops and torque limits).
+    min_varied: int = 3
+
+
+#: Coordinates whose curves the variation offsets: every actuated joint, pelvis list and height.
+OFFSET_COORDINATES = ("pelvis_list", "pelvis_ty") + C.ACTUATED
+#: Segments whose mass the variation scales.
+MASS_SEGMENTS = ("pelvis", "femur_r", "tibia_r", "calcn_r", "femur_l", "tibia_l", "calcn_l", "torso")
+
+
+def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -> tuple[CurveSet, Condition, dict]:
+    """A random variation of ``curves`` and the body (module docstring): the varied curves, the
+    condition and a description of what was drawn."""
+    while True:
+        n_off, n_stop, n_weak = (int(rng.integers(lo, hi + 1)) for lo, hi in
+                                 (cfg.offset_count, cfg.stop_count, cfg.weak_count))
+        if n_off + n_stop + n_weak >= cfg.min_varied:
+            break
+    joints = rng.permutation(len(C.ACTUATED))
+    stop_j, weak_j = joints[:n_stop], joints[n_stop:n_stop + n_weak]
+    free = [n for n in OFFSET_COORDINATES if n not in {C.ACTUATED[j] for j in stop_j}]
+    off_names = [free[k] for k in rng.choice(len(free), n_off, replace=False)]
+    values = curves.values.copy()
+    changed = []
+    for name in off_names:
+        j = curves.coordinate_names.index(name)
+        scale = cfg.offset_m if name in C.TRANSLATIONS else np.radians(cfg.offset_deg)
+        values[j] += scale * rng.uniform(-1.0, 1.0, curves.n_control)
+        changed.append(j)
+    varied = curves.derived(name=f"{curves.name}+var", positions=curves.positions, values=values, changed=changed)
+    ref = curves.targets(np.linspace(0.0, 1.0, 64))[:, 6:]
+    stops = []
+    for j in stop_j:
+        lo, hi = float(ref[:, j].min()), float(ref[:, j].max())
+        cut = rng.uniform(*cfg.stop_cut) * max(hi - lo, np.radians(5.0))
+        stops.append((C.ACTUATED[j], lo + cut, np.inf) if rng.random() < 0.5 else (C.ACTUATED[j], -np.inf, hi - cut))
+    weak = [(C.ACTUATED[j], float(rng.uniform(*cfg.weak_scale))) for j in weak_j]
+    n_mass = int(rng.integers(cfg.mass_count[0], cfg.mass_count[1] + 1))
+    mass = [(MASS_SEGMENTS[k], float(rng.uniform(*cfg.mass_scale)))
+            for k in rng.choice(len(MASS_SEGMENTS), n_mass, replace=False)]
+    condition = Condition(stops=tuple(stops), torque_scale=tuple(weak), mass_scale=tuple(mass))
+    return varied, condition, {"offsets": off_names, "stops": [s[0] for s in stops], "weak": [w[0] for w in weak],
+                               "mass": [m[0] for m in mass]}
 
 
 class ImitationEnv(gym.Env):
@@ -62,24 +118,15 @@ class ImitationEnv(gym.Env):
         self.refs = [R.ReferenceFeatures(self.sim.model, c) for c in curves]
         self.torque_norm = R.torque_norm(self.sim.model)
         self.ee_ids = R.end_effector_ids(self.sim.model)
+        self.body_weight_n = realism.body_weight_n(self.sim.model)
+        self.stance = R.StancePhases(cfg.sim.contact_threshold_n / self.body_weight_n)
+        self._grf = np.empty((cfg.sim.control_substeps, 2))
         n = self.sim.obs_size
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (23,), np.float64)
         self._obs = np.empty(n)
         self.clip_index = 0
         self.reference = self.refs[0]
-
-    def stiff_knee_variant(self, curves: CurveSet, brace_deg: float, rng: np.random.Generator) -> CurveSet:
-        """A random stiff-knee variant of ``curves`` for a brace at ``brace_deg`` (module docstring)."""
-        from gaitpredict.curves.modification import knee_clip_offsets, stiff_knee
-
-        space = stiff_knee(curves.n_control)
-        lo, hi = space.bounds()
-        share = self.cfg.stiff_knee_offset_share
-        vec = np.clip(share * (hi - lo) / 2 * rng.uniform(-1.0, 1.0, space.size), lo, hi)
-        vec[space.control_slice("knee_angle_r")] = knee_clip_offsets(
-            curves, brace_deg + rng.uniform(*self.cfg.stiff_knee_margin_deg))
-        return space.apply(curves, vec, name=f"{curves.name}+stiff")
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -88,13 +135,13 @@ class ImitationEnv(gym.Env):
         phase = float(rng.random()) if not options or "phase" not in options else options["phase"]
         curves = self.curves[self.clip_index]
         self.reference = self.refs[self.clip_index]
-        if self.cfg.stiff_knee_share > 0 and rng.random() < self.cfg.stiff_knee_share:
-            brace = float(rng.uniform(*self.cfg.stiff_knee_peak_deg))
-            curves = self.stiff_knee_variant(curves, brace, rng)
+        self.variation = None
+        if self.cfg.variation_share > 0 and rng.random() < self.cfg.variation_share:
+            curves, condition, self.variation = draw_variation(curves, self.cfg, rng)
             self.reference = R.ReferenceFeatures(self.sim.model, curves)
-            self.sim.set_knee_brace(brace)
+            self.sim.set_condition(condition)
         else:
-            self.sim.set_knee_brace(self.cfg.sim.knee_brace_deg)
+            self.sim.set_condition(Condition())
         self.sim.start(curves, start_phase=phase, max_seconds=self.cfg.episode_s)
         return self.sim.observe(self._obs).copy(), {"clip": self.clip_index}
 
@@ -119,8 +166,14 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     failures = Simulator.advance_group(sims, corrections)
     qpos, qvel, xpos, xmat, com, torque = Simulator.group_state(sims)
     f = R.features(qpos, qvel, xpos, xmat, com, first.ee_ids)
-    ref = R.Features.from_rows(R.reference_rows([e.reference for e in envs], np.array([s.phase for s in sims])))
+    phases = np.array([s.phase for s in sims])
+    ref = R.Features.from_rows(R.reference_rows([e.reference for e in envs], phases))
     t = R.terms(f, ref, np.abs(torque).sum(axis=1), first.torque_norm, first.cfg.reward)
+    grf = np.stack([s.interval_grf_n(e._grf) for s, e in zip(sims, envs)]) / first.body_weight_n
+    contact = R.contact_terms(grf, first.cfg.sim.contact_threshold_n / first.body_weight_n, first.stance.at(phases),
+                              first.cfg.reward)
+    total = t.pop("total") + contact.pop("total")
+    t.update(contact, total=total)
     terminated = np.array([fl in _TERMINAL for fl in failures])
     truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
     reward = np.where(terminated, 0.0, t["total"])

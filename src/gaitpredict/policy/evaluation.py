@@ -1,10 +1,12 @@
-"""Walk test of a policy: 15 gait cycles from phase 0 on every C0 cycle, with tracking error."""
+"""Walk test of a policy: 15 gait cycles from phase 0 on every C0 cycle, with tracking error and
+the realism measures of each walk (``sim.realism``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from gaitpredict.curves.curveset import default_library
+from gaitpredict.sim import realism
 from gaitpredict.sim.simulator import SimConfig, Simulator
 
 TRAINING = range(8)
@@ -48,8 +50,12 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
         if knee_brace_deg is not None:
             knee = r.peak_knee_flexion_deg("r")
             row["knee_peak_r_deg"] = round(float(knee.max()), 2) if knee.size else None
+        real = realism.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model)
+        row["human_like"] = real["human_like"]
+        row["realism"] = real
         rows.append(row)
     train = [r for r in rows if r["set"] == "train"]
     held = [r for r in rows if r["set"] != "train"]
     return {"rows": rows, "cycles": cycles, "train_success": sum(r["success"] for r in train), "train_total": len(train),
-            "heldout_success": sum(r["success"] for r in held), "heldout_total": len(held)}
+            "heldout_success": sum(r["success"] for r in held), "heldout_total": len(held),
+            "human_like": sum(r["success"] and r["human_like"] for r in rows), "limits": realism.LIMITS}

@@ -1,6 +1,14 @@
 """Imitation reward (DeepMimic form, Peng et al. 2018) as pure functions returning every term.
 
 r = w_pose r_pose + w_vel r_vel + w_end r_end + w_com r_com - w_torque * (sum |tau| / sum limits)
+    + w_contact r_contact - w_grf excess - w_flight flight
+
+and three terms that human walking needs and kinematics alone do not give (``contact_terms``):
+``r_contact``, the share of feet whose contact state at the end of the control interval matches the
+measured stance phases (right foot on the ground where the measured vertical GRF of the C0 cycles
+exceeds the contact threshold, the left half a cycle later); ``excess``, by how many body weights
+the interval's largest vertical GRF of either foot exceeds ``grf_limit_bw`` (at most 1); ``flight``,
+1 when both feet were off the ground at any physics step of the interval.
 """
 
 from __future__ import annotations
@@ -32,6 +40,10 @@ class RewardConfig:
     scale_vel: float = 0.1
     scale_end: float = 40.0
     scale_com: float = 10.0
+    w_contact: float = 0.1
+    w_grf: float = 0.2
+    w_flight: float = 0.2
+    grf_limit_bw: float = 1.2
 
 
 @dataclass(frozen=True)
@@ -101,6 +113,36 @@ def terms(sim: Features, ref: Features, torque_sum: np.ndarray, torque_norm: flo
     return t
 
 
+class StancePhases:
+    """Where each foot of the measured C0 walks is on the ground, by phase (``SAMPLES`` bins)."""
+
+    SAMPLES = 200
+
+    def __init__(self, threshold_bw: float):
+        from gaitpredict.sim import realism
+
+        g = realism.measured_grf_bw()
+        x = np.linspace(0.0, 1.0, g.shape[0])
+        right = np.interp((np.arange(self.SAMPLES) + 0.5) / self.SAMPLES, x, g) > threshold_bw
+        self.table = np.stack([right, np.roll(right, self.SAMPLES // 2)], axis=1)
+
+    def at(self, phases: np.ndarray) -> np.ndarray:
+        """(E x 2) booleans: right and left foot in stance at each phase."""
+        return self.table[((np.asarray(phases) % 1.0) * self.SAMPLES).astype(np.intp) % self.SAMPLES]
+
+
+def contact_terms(grf_bw: np.ndarray, threshold_bw: float, stance: np.ndarray, cfg: RewardConfig) -> dict[str, np.ndarray]:
+    """The contact terms (module docstring) from each environment's vertical GRF of both feet at
+    every physics step of the interval, (E x steps x 2) in body weights, and the measured stance
+    state at its end, (E x 2)."""
+    on = grf_bw > threshold_bw
+    t = {"contact": np.mean(on[:, -1, :] == stance, axis=1),
+         "grf_excess": np.clip(grf_bw.max(axis=(1, 2)) - cfg.grf_limit_bw, 0.0, 1.0),
+         "flight": np.any(~on[:, :, 0] & ~on[:, :, 1], axis=1).astype(float)}
+    t["total"] = cfg.w_contact * t["contact"] - cfg.w_grf * t["grf_excess"] - cfg.w_flight * t["flight"]
+    return t
+
+
 class ReferenceFeatures:
     """Reference features of a CurveSet tabulated over one cycle, interpolated at any phase."""
 
@@ -108,15 +150,15 @@ class ReferenceFeatures:
         data = mujoco.MjData(model)
         grid = np.arange(FEATURE_SAMPLES + 1) / FEATURE_SAMPLES
         qpos, qvel = reference.reference_qpos_qvel(model, curves, grid)
-        rows = []
         ids = end_effector_ids(model)
-        for k in range(grid.shape[0]):
+        n = grid.shape[0]
+        xpos, xmat, com = np.empty((n, model.nbody, 3)), np.empty((n, model.nbody, 9)), np.empty((n, model.nbody, 3))
+        for k in range(n):
             data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
-            rows.append(features(data.qpos[None], data.qvel[None], data.xpos[None], data.xmat[None],
-                                 data.subtree_com[None], ids).rows()[0])
-        self.table = np.array(rows)
+            xpos[k], xmat[k], com[k] = data.xpos, data.xmat, data.subtree_com
+        self.table = features(qpos, qvel, xpos, xmat, com, ids).rows()
 
     def at(self, phase: float) -> Features:
         return Features.from_rows(reference_rows([self], np.array([phase])))

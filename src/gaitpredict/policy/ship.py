@@ -7,6 +7,10 @@ copies ``RUN/policy.npz`` into ``gaitpredict/policy/shipped/`` with its training
 fine-tune, and the chain back to the run from scratch is followed; config, seed, samples, wall
 time, git hash, the commands that regenerate it) and the walk tests of ``evaluate-policy``
 (plain and with the knee brace).
+
+A stage may also start from a policy ``.npz`` in a directory with its ``run.json`` (a policy shipped
+before, restored from the repository's history). ``scenario_specific_settings`` names every
+training setting that rehearses a prediction scenario; the shipped policy must have none.
 """
 
 from __future__ import annotations
@@ -46,6 +50,16 @@ def train_command(run_dir: Path, cfg: dict, samples: int) -> str:
     return cmd
 
 
+#: Training settings that rehearse a prediction scenario: episodes braced or on stiff-knee
+#: references (older versions' ``env.stiff_knee_*``), or a simulated brace in every episode.
+def scenario_specific_settings(cfg: dict) -> list[str]:
+    """The settings of one stage's config (as in run.json) that rehearse a prediction scenario."""
+    flat = _flat(cfg)
+    bad = [k for k, v in flat.items() if "stiff_knee_share" in k and v]
+    bad += [k for k, v in flat.items() if k.endswith("knee_brace_deg") and v is not None]
+    return bad
+
+
 def stages(run_dir: Path) -> list[dict]:
     """The run and the runs it was started from, oldest first."""
     out = []
@@ -53,14 +67,16 @@ def stages(run_dir: Path) -> list[dict]:
         info = json.loads((run_dir / "run.json").read_text())
         policy = NumpyPolicy.load(run_dir / "policy.npz")
         cfg = info["config"]
+        metrics = run_dir / "metrics.csv"
         out.append({"run": run_dir.name, "samples": policy.meta["samples"], "wall_s": policy.meta["wall_s"],
                     "git": info["git"], "config": cfg, "command": train_command(run_dir, cfg, policy.meta["samples"]),
-                    "metrics": run_dir / "metrics.csv"})
-        parent = cfg.get("init_from", "")
+                    "metrics": metrics if metrics.is_file() else None})
+        parent = cfg.get("init_from") or ""
         if not parent:
             return out[::-1]
-        if parent == "shipped" or not Path(parent).name == "checkpoint.pt":
-            raise GaitError(f"{run_dir}: started from {parent!r}; only chains of checkpoint.pt can be packaged")
+        if parent == "shipped" or Path(parent).name not in ("checkpoint.pt", "policy.npz"):
+            raise GaitError(f"{run_dir}: started from {parent!r}; only chains of runs (checkpoint.pt or policy.npz "
+                            "beside run.json) can be packaged")
         run_dir = Path(parent).parent
 
 
@@ -71,7 +87,10 @@ def ship(run_dir: Path) -> Path:
     out = SHIPPED.parent
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(run_dir / "policy.npz", SHIPPED)
-    plot_training([s.pop("metrics") for s in chain], out / "training_curve.png")
+    bad = {s["run"]: scenario_specific_settings(s["config"]) for s in chain}
+    if any(bad.values()):
+        raise GaitError(f"{run_dir}: a stage rehearses a prediction scenario: {bad}")
+    plot_training([m for m in (s.pop("metrics") for s in chain) if m is not None], out / "training_curve.png")
     info = json.loads((run_dir / "run.json").read_text())
     meta = {
         "samples": sum(s["samples"] for s in chain), "wall_s": round(sum(s["wall_s"] for s in chain), 1),

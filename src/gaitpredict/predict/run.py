@@ -236,10 +236,13 @@ class PredictionRun:
         curves.save(self.run_dir / "best_curves.npz")
         rollout = ctx.simulate(vector)
         rollout.save(self.run_dir / "best_rollout.npz")
-        from gaitpredict.report.export import write_csv, write_mot
+        from gaitpredict.report.export import write_csv, write_external_loads, write_grf_mot, write_mot
+        from gaitpredict.sim import realism
 
         coords = rollout.coordinates()
         write_mot(self.run_dir / "prediction.mot", rollout.time_s, coords, name="gaitpredict prediction")
+        write_grf_mot(self.run_dir / "prediction_grf.mot", rollout)
+        write_external_loads(self.run_dir / "prediction_grf.xml", "prediction_grf.mot")
         write_csv(self.run_dir / "prediction.csv", rollout.time_s, coords)
         ref_q = ctx.reference.targets(rollout.start_phase + rollout.time_s / rollout.period_s)
         write_mot(self.run_dir / "reference.mot", rollout.time_s, ref_q, name=f"gaitpredict reference {ctx.reference.name}")
@@ -254,6 +257,8 @@ class PredictionRun:
             "knee_peak_per_cycle_deg": [round(float(k), 3) for k in knee],
             "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None,
             "robust_phases": self.cfg.robust_phases,
+            "realism": realism.summary(rollout, ctx.reference, threshold_n=scen.sim.contact_threshold_n,
+                                       skip=max(rollout.cycles_completed - 10, 0)),
         }
         E.save_json(self.run_dir / "prediction.json", pred)
         if not reproduced:

@@ -15,10 +15,12 @@ import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.curves.curveset import CurveSet
+from gaitpredict.model import skeleton
 from gaitpredict.predict import compensation
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.report import plots
+from gaitpredict.sim import realism
 from gaitpredict.sim.simulator import Rollout
 
 SHIPPED_TRAINING_CURVE = Path(__file__).parents[1] / "policy" / "shipped" / "training_curve.png"
@@ -87,13 +89,16 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     bounds = rollout.cycle_bounds()
     if bounds:
         a, b = bounds[k13]
-        bw = 62.0 * 9.81
+        bw = realism.body_weight_n(skeleton.load_model(cfg.scenario.sim.model))
         g = rollout.grf_vertical_n[a:b + 1] / bw
         grid = np.linspace(0, 1, 101)
         s = np.linspace(0, 1, g.shape[0])
         sim_bw = np.stack([np.interp(grid, s, g[:, 0]), np.interp(grid, s, g[:, 1])], axis=1)
         figures.append((plots.plot_grf(sim_bw, measured_grf(), fig_dir / "grf.png"),
                         "Vertical ground reaction force over the gait cycle: simulated vs measured (C0, right foot)"))
+    real = pred.get("realism") or realism.summary(rollout, reference, threshold_n=cfg.scenario.sim.contact_threshold_n,
+                                                  skip=max(rollout.cycles_completed - 10, 0))
+    real_rows = realism_rows(real)
     if SHIPPED_TRAINING_CURVE.is_file() and cfg.scenario.policy == "shipped":
         figures.append((SHIPPED_TRAINING_CURVE, "Training curves of the shipped policy"))
 
@@ -151,15 +156,34 @@ simulation: CMA-ES over the control points of the reference curves, each candida
 balance policy. Angles in degrees, gait2392 sign conventions (knee flexion negative).</p>
 <h2>Summary</h2>{_table(summary)}
 <h2>Plots</h2>{"".join(_img(p, cap) for p, cap in figures)}
+<h2>Realism of the predicted walk (last 10 cycles; {"human-like" if real["human_like"] else "not human-like"})</h2>
+<p>Contact: vertical force above {cfg.scenario.sim.contact_threshold_n:.0f} N. Human walking: no flight phase,
+double support about 20 %, stance about 60 %, vertical GRF 1.0-1.3 BW in a double hump, one contact per foot per
+stride.</p>{_table(real_rows)}
 {video_html}
 <h2>What emerged: changes vs C0 ({_ordinal(k13 + 1)} cycle of the best prediction)</h2>{_table(comp)}
 <h2>Files</h2><ul><li><a href="prediction.mot">prediction.mot</a> (OpenSim, degrees)</li>
+<li><a href="prediction_grf.mot">prediction_grf.mot</a> with <a href="prediction_grf.xml">prediction_grf.xml</a>
+(ground reaction forces, OpenSim external loads)</li>
 <li><a href="reference.mot">reference.mot</a></li><li><a href="prediction.csv">prediction.csv</a></li>
 <li><a href="config.json">config.json</a></li><li><a href="generations.csv">generations.csv</a></li></ul>
 </body></html>"""
     out = run_dir / "report.html"
     out.write_text(body)
     return out
+
+
+def realism_rows(real: dict) -> list[dict]:
+    """The realism summary as table rows: measure, worst cycle, mean, limit, whether it holds."""
+    rows = []
+    for k, worst in real.get("worst", {}).items():
+        kind, lim = realism.LIMITS.get(k, (None, None))
+        mean = real.get("mean", {}).get(k)
+        rows.append({"measure": k, "worst cycle": "-".join(f"{v:.2f}" for v in worst) if isinstance(worst, list) else worst,
+                     "mean": mean if mean is not None else "-",
+                     "limit": {"max": f"<= {lim}", "min": f">= {lim}"}.get(kind, f"{lim[0]}-{lim[1]}" if lim else "-"),
+                     "holds": {True: "yes", False: "NO"}.get(real.get("checks", {}).get(k), "-")})
+    return rows
 
 
 def _ordinal(n: int) -> str:

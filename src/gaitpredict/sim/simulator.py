@@ -37,6 +37,8 @@ _SENS_VERTICAL = [_SENS_GRF["r"] + 2, _SENS_GRF["l"] + 2]  # vertical (world y) 
 _SENS_FALL_START = 8
 _SENS_FALL = slice(8, 14)
 _SENS_LEGS = 14
+#: The 3-D ground force per foot (right, left; columns fx, fy, fz of the contact sensors above).
+_SENS_FORCE = [[_SENS_GRF[f] + 1 + k for k in range(3)] for f in "rl"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,12 @@ class Rollout:
     grf_vertical_n: np.ndarray  # (nstep x 2): right, left
     torque_abs_sum_nm_s: float  # integral over time of the summed absolute joint torques
     steps: int
+    #: Ground reaction on each foot (nstep x 2 x 3, world frame: x forward, y up, z right; N), the
+    #: point where it acts (centre of pressure, m; zeros off the ground) and the torque about that
+    #: point (N m). Empty in rollouts saved before they were recorded.
+    grf_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    cop_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    grf_torque_nm: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
 
     @property
     def success(self) -> bool:
@@ -111,7 +119,8 @@ class Rollout:
                             scalars=np.array([self.start_phase, self.period_s, self.dt_s, self.cycles_completed,
                                               self.failure_time_s, self.torque_abs_sum_nm_s, self.steps]),
                             failure=np.array(self.failure), heel_r=np.array(self.heel_strikes_s["r"]),
-                            heel_l=np.array(self.heel_strikes_s["l"]))
+                            heel_l=np.array(self.heel_strikes_s["l"]), grf_n=self.grf_n, cop_m=self.cop_m,
+                            grf_torque_nm=self.grf_torque_nm)
 
     @staticmethod
     def load(path) -> Rollout:
@@ -122,9 +131,10 @@ class Rollout:
                 if str(z["__kind__"]) != "Rollout":
                     raise GaitError(f"{path}: expected a Rollout .npz")
                 sp, per, dt, cyc, ft, tq, n = z["scalars"]
+                loads = {k: z[k] for k in ("grf_n", "cop_m", "grf_torque_nm") if k in z.files}
                 return Rollout(float(sp), float(per), float(dt), int(cyc), str(z["failure"]), float(ft),
                                {"r": z["heel_r"].tolist(), "l": z["heel_l"].tolist()}, z["qpos"], z["grf"],
-                               float(tq), int(n))
+                               float(tq), int(n), **loads)
         except (OSError, ValueError, KeyError) as exc:
             raise GaitError(f"{path}: cannot read Rollout .npz ({exc})") from None
 
@@ -159,6 +169,21 @@ def heading_yaw(qpos: np.ndarray) -> np.ndarray:
     return np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
 
 
+#: Model fields a condition changes, per simulation (a group's batch holds a copy for each).
+_CONDITION_FIELDS = ("jnt_range", "jnt_solref", "actuator_forcerange", "body_mass", "body_inertia")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """What is applied to the body, on top of the model: joint stops (joint, lower, upper; qpos
+    units, rad), torque limits (actuated joint, fraction of the model's limit) and segment masses
+    (body, factor of its mass; its inertia scales alike)."""
+
+    stops: tuple[tuple[str, float, float], ...] = ()
+    torque_scale: tuple[tuple[str, float], ...] = ()
+    mass_scale: tuple[tuple[str, float], ...] = ()
+
+
 _FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 
@@ -167,8 +192,8 @@ class _Physics:
     """Where simulators' physics runs, one control interval per call. Views (n x ...), row ``i``
     for simulation ``i``: ``qpos``, ``qvel`` (the state now), and what MuJoCo computed in the last
     physics step (as an MjData after mj_step): ``xmat``, ``xpos``, ``com`` (subtree centres of
-    mass), ``force`` (servo torques); ``jnt_range``, ``jnt_solref``: each simulation's joint
-    limits (the brace)."""
+    mass), ``force`` (servo torques); the ``_CONDITION_FIELDS``: each simulation's joint and
+    torque limits and masses (its condition, the brace)."""
 
     n: int
 
@@ -208,7 +233,8 @@ class _OwnData(_Physics):
         self._warm = np.empty((1, model.nv))
         self.qpos, self.qvel, self.xmat, self.xpos, self.com, self.force = (
             x[None] for x in (data.qpos, data.qvel, data.xmat, data.xpos, data.subtree_com, data.actuator_force))
-        self.jnt_range, self.jnt_solref = model.jnt_range[None], model.jnt_solref[None]  # the model's own
+        for k in _CONDITION_FIELDS:  # the model's own
+            setattr(self, k, getattr(model, k)[None])
 
     def load(self, i: int, data: mujoco.MjData) -> None:
         mujoco.mj_forward(self.model, self.data)
@@ -231,7 +257,8 @@ class _Batch(_Physics):
     def __init__(self, model: mujoco.MjModel, n: int):
         self.n, self.model = n, model
         self.batch = b = mj_batch.Batch(model, n, nthread=1)
-        self.jnt_range, self.jnt_solref = b.expand("jnt_range"), b.expand("jnt_solref")
+        for k in _CONDITION_FIELDS:
+            setattr(self, k, b.expand(k))
         self.qpos, self.qvel = b.bind("qpos"), b.bind("qvel")
         self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
                                                                             "actuator_force"))
@@ -286,9 +313,13 @@ class Simulator:
         p, i = self._physics, self._slot
         self._qpos, self._qvel, self._pelvis_xmat, self._servo_torque = p.qpos[i], p.qvel[i], p.xmat[i, 1], p.force[i]
         self._knee = self.model.joint("knee_angle_r").id
-        self._knee_range = self.model.jnt_range[self._knee].copy()
-        self._knee_solref = self.model.jnt_solref[self._knee].copy()
-        self.set_knee_brace(cfg.knee_brace_deg)
+        # columns of each foot's torque (3) then centre of pressure (3)
+        self._sens_point = np.array([[self.model.sensor(f"grf_point_{f}").adr[0] + k for k in range(3)] for f in "rl"])
+        # the model's own joint limits, torque limits and masses: conditions are applied on top
+        m = self.model
+        self._base = {k: getattr(m, k).copy() for k in _CONDITION_FIELDS}
+        self._brace_deg, self._condition = cfg.knee_brace_deg, Condition()
+        self._apply_condition()
 
     @staticmethod
     def group(cfg: SimConfig, n: int) -> list[Simulator]:
@@ -298,14 +329,39 @@ class Simulator:
 
     def set_knee_brace(self, flexion_deg: float | None) -> None:
         """Brace the right knee: flexion stops at ``flexion_deg`` (None: the anatomical range)."""
-        m, j = self.model, self._knee
-        m.jnt_range[j] = self._knee_range
-        m.jnt_solref[j] = self._knee_solref
-        if flexion_deg is not None:
-            m.jnt_range[j, 0] = max(-math.radians(flexion_deg), self._knee_range[0])  # < 0 in flexion
-            m.jnt_solref[j] = (self.cfg.knee_brace_stiffness_s, 1.0)
-        self._physics.jnt_range[self._slot, j] = m.jnt_range[j]
-        self._physics.jnt_solref[self._slot, j] = m.jnt_solref[j]
+        self._brace_deg = flexion_deg
+        self._apply_condition()
+
+    def set_condition(self, condition: Condition) -> None:
+        """Apply ``condition`` (joint stops, torque limits, added masses) from the next run on,
+        replacing the previous one; the knee brace stays as set."""
+        self._condition = condition
+        self._apply_condition()
+
+    def _apply_condition(self) -> None:
+        m, c = self.model, self._condition
+        for k in _CONDITION_FIELDS:
+            getattr(m, k)[:] = self._base[k]
+        stiff = (self.cfg.knee_brace_stiffness_s, 1.0)
+        for name, lo, hi in c.stops:
+            j = m.joint(name).id
+            base = self._base["jnt_range"][j]
+            m.jnt_range[j] = (max(lo, base[0]), min(hi, base[1]))
+            m.jnt_solref[j] = stiff
+        if self._brace_deg is not None:
+            j = self._knee
+            m.jnt_range[j, 0] = max(-math.radians(self._brace_deg), m.jnt_range[j, 0])  # < 0 in flexion
+            m.jnt_solref[j] = stiff
+        for name, scale in c.torque_scale:
+            a = m.actuator(name).id
+            m.actuator_forcerange[a] = self._base["actuator_forcerange"][a] * scale
+        for body, scale in c.mass_scale:
+            b = m.body(body).id
+            m.body_mass[b] = self._base["body_mass"][b] * scale
+            m.body_inertia[b] = self._base["body_inertia"][b] * scale
+        p, i = self._physics, self._slot
+        for k in _CONDITION_FIELDS:
+            getattr(p, k)[i] = getattr(m, k)
 
     # -- reference and state ------------------------------------------------------------------
     def reset(self, curves: CurveSet, phase: float) -> None:
@@ -477,6 +533,16 @@ class Simulator:
                 sim.observe(o)
         return out
 
+    def interval_grf_n(self, out: np.ndarray) -> np.ndarray:
+        """Vertical ground force (N) of both feet (right, left) at every physics step of the last
+        control interval, into ``out`` (sub x 2); zeros before the first."""
+        a = self.steps - self.cfg.control_substeps
+        if a < 0:
+            out[:] = 0.0
+        else:
+            np.negative(self.sens_log[a:self.steps, _SENS_VERTICAL], out=out)
+        return out
+
     def _quiet_interval(self) -> str:
         """The events after an interval whose first pass found nothing (``quiet_intervals``): only
         a stall can end the run there."""
@@ -560,6 +626,8 @@ class Simulator:
                        failure_time_s=self.failure_time, heel_strikes_s=self.tracker.heel_strikes_s,
                        qpos=self.qpos_log[:n].copy(),
                        grf_vertical_n=-self.sens_log[:n, _SENS_VERTICAL],
+                       grf_n=-self.sens_log[:n][:, _SENS_FORCE], cop_m=self.sens_log[:n][:, self._sens_point + 3],
+                       grf_torque_nm=-self.sens_log[:n][:, self._sens_point],
                        torque_abs_sum_nm_s=float(np.abs(self.torque_log[:n // sub]).sum() * sub * self.dt),
                        steps=n)
 
@@ -675,7 +743,7 @@ class GaitEvents:
             bad |= back.reshape(m, sub).any(axis=1)
             i = int(np.flatnonzero(bad)[0])
             candidates.append((i, 0, "diverged", (first_step + (i + 1) * sub) * dt))
-        if sens[:, _SENS_FALL_START:].any():
+        if sens[:, _SENS_FALL_START:_SENS_LEGS + 1].any():
             bad = np.flatnonzero(sens[:, _SENS_FALL].max(axis=1) > 0)
             legs = np.flatnonzero(sens[:, _SENS_LEGS] > 0)
             kb = int(bad[0]) if bad.size else n
