@@ -13,7 +13,7 @@ from gaitpredict.sim.simulator import Simulator
 
 
 def test_group_steps_like_separate_environments(library):
-    cfg = replace(EnvConfig(), stiff_knee_share=0.5)  # braced episodes edit their model mid-run
+    cfg = replace(EnvConfig(), variation_share=0.5)  # varied episodes edit their model (stops, torques, masses)
     grouped = make_envs("imitation", "1-8", cfg, 4)
     alone = [ImitationEnv(e.curves, cfg) for e in grouped]
     policy, rng = shipped_policy(), np.random.default_rng(1)

@@ -14,8 +14,9 @@ def test_env_registered_and_steps(library):
     obs, info = env.reset(seed=3)
     assert obs.shape == env.observation_space.shape and info["clip"] in (0, 1)
     obs, r, term, trunc, info = env.step(np.zeros(23))
-    assert set(info["terms"]) == {"pose", "vel", "end", "com", "torque", "total"}
-    assert 0.0 < r <= 1.0 and not trunc
+    assert set(info["terms"]) == {"pose", "vel", "end", "com", "torque", "contact", "grf_excess", "flight", "bounce",
+                                  "total"}
+    assert 0.0 < r <= 1.1 and not trunc
 
 
 def test_env_reference_state_initialisation_is_on_reference(library):

@@ -70,10 +70,12 @@ class ModelConfig:
     damping_factor: float = 1.4
     friction: float = 1.0
     foot_sphere_radius_m: float = 0.025
-    #: Foot-floor contact softness (MuJoCo solref: time constant s, damping ratio; solimp width m):
-    #: the heel pad and sole yield about a centimetre under body weight.
-    foot_solref_s: float = 0.01
-    foot_dampratio: float = 1.0
+    #: Foot-floor contact softness (MuJoCo solref: time constant s, damping ratio; solimp width m),
+    #: on the foot spheres and the floor alike. Softer and overdamped rather than MuJoCo's 0.02 / 1:
+    #: with the shipped policy's first stage it gave fewer contact onsets per stride (5 vs 7) and
+    #: lower force peaks (2.6 vs 3.2 BW) than 0.01 / 1 (docs/policy.md).
+    foot_solref_s: float = 0.025
+    foot_dampratio: float = 1.5
     foot_solimp_width_m: float = 0.001
 
     def kp(self, group: str) -> float:
@@ -230,6 +232,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
   <worldbody>
     <light pos="0 4 2" dir="0 -1 -0.4" directional="true"/>
     <geom name="floor" type="plane" size="0 0 1" zaxis="0 1 0" material="grid" contype="{_FLOOR}"
+          solref="{cfg.foot_solref_s:.6g} {cfg.foot_dampratio:.6g}" solimp="0.9 0.95 {cfg.foot_solimp_width_m:.6g}"
           conaffinity="{_RIGHT | _LEFT | _UPPER | _FEET}"/>
     <body name="pelvis" pos="0 0.95 0">
       <freejoint name="pelvis"/>

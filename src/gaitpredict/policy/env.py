@@ -143,6 +143,7 @@ class ImitationEnv(gym.Env):
         else:
             self.sim.set_condition(Condition())
         self.sim.start(curves, start_phase=phase, max_seconds=self.cfg.episode_s)
+        self._feet_on = self.stance.at(np.array([phase]))[0]  # the reference state starts as measured
         return self.sim.observe(self._obs).copy(), {"clip": self.clip_index}
 
     def step(self, action):
@@ -170,8 +171,11 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     ref = R.Features.from_rows(R.reference_rows([e.reference for e in envs], phases))
     t = R.terms(f, ref, np.abs(torque).sum(axis=1), first.torque_norm, first.cfg.reward)
     grf = np.stack([s.interval_grf_n(e._grf) for s, e in zip(sims, envs)]) / first.body_weight_n
-    contact = R.contact_terms(grf, first.cfg.sim.contact_threshold_n / first.body_weight_n, first.stance.at(phases),
-                              first.cfg.reward)
+    threshold = first.cfg.sim.contact_threshold_n / first.body_weight_n
+    before = np.array([e._feet_on for e in envs])
+    contact = R.contact_terms(grf, threshold, first.stance.at(phases), before, first.cfg.reward)
+    for e, g in zip(envs, grf):
+        e._feet_on = g[-1] > threshold
     total = t.pop("total") + contact.pop("total")
     t.update(contact, total=total)
     terminated = np.array([fl in _TERMINAL for fl in failures])

@@ -1,14 +1,16 @@
 """Imitation reward (DeepMimic form, Peng et al. 2018) as pure functions returning every term.
 
 r = w_pose r_pose + w_vel r_vel + w_end r_end + w_com r_com - w_torque * (sum |tau| / sum limits)
-    + w_contact r_contact - w_grf excess - w_flight flight
+    + w_contact r_contact - w_grf excess - w_flight flight - w_bounce bounce
 
 and three terms that human walking needs and kinematics alone do not give (``contact_terms``):
 ``r_contact``, the share of feet whose contact state at the end of the control interval matches the
 measured stance phases (right foot on the ground where the measured vertical GRF of the C0 cycles
 exceeds the contact threshold, the left half a cycle later); ``excess``, by how many body weights
 the interval's largest vertical GRF of either foot exceeds ``grf_limit_bw`` (at most 1); ``flight``,
-1 when both feet were off the ground at any physics step of the interval.
+1 when both feet were off the ground at any physics step of the interval; ``bounce``, the contact
+changes of each foot in the interval (from its state at the end of the previous one) beyond one,
+summed over the feet: a foot that touches down once per stride changes at most once an interval.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class RewardConfig:
     w_contact: float = 0.1
     w_grf: float = 0.2
     w_flight: float = 0.2
+    w_bounce: float = 0.1
     grf_limit_bw: float = 1.2
 
 
@@ -131,15 +134,19 @@ class StancePhases:
         return self.table[((np.asarray(phases) % 1.0) * self.SAMPLES).astype(np.intp) % self.SAMPLES]
 
 
-def contact_terms(grf_bw: np.ndarray, threshold_bw: float, stance: np.ndarray, cfg: RewardConfig) -> dict[str, np.ndarray]:
+def contact_terms(grf_bw: np.ndarray, threshold_bw: float, stance: np.ndarray, before: np.ndarray,
+                  cfg: RewardConfig) -> dict[str, np.ndarray]:
     """The contact terms (module docstring) from each environment's vertical GRF of both feet at
-    every physics step of the interval, (E x steps x 2) in body weights, and the measured stance
-    state at its end, (E x 2)."""
+    every physics step of the interval, (E x steps x 2) in body weights, the measured stance state
+    at its end, (E x 2), and each foot's contact state at the end of the previous interval, (E x 2)."""
     on = grf_bw > threshold_bw
+    changes = np.sum(np.diff(np.concatenate([before[:, None, :], on], axis=1), axis=1) != 0, axis=1)
     t = {"contact": np.mean(on[:, -1, :] == stance, axis=1),
          "grf_excess": np.clip(grf_bw.max(axis=(1, 2)) - cfg.grf_limit_bw, 0.0, 1.0),
-         "flight": np.any(~on[:, :, 0] & ~on[:, :, 1], axis=1).astype(float)}
-    t["total"] = cfg.w_contact * t["contact"] - cfg.w_grf * t["grf_excess"] - cfg.w_flight * t["flight"]
+         "flight": np.any(~on[:, :, 0] & ~on[:, :, 1], axis=1).astype(float),
+         "bounce": np.maximum(changes - 1, 0).sum(axis=1).astype(float)}
+    t["total"] = (cfg.w_contact * t["contact"] - cfg.w_grf * t["grf_excess"] - cfg.w_flight * t["flight"]
+                  - cfg.w_bounce * t["bounce"])
     return t
 
 

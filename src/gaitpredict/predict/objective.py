@@ -3,7 +3,8 @@
 The paper's objective is ``failure`` (a heavy penalty when the simulation falls or the legs
 collide before N gait cycles, graded by how early, so CMA-ES can climb out of failing regions)
 plus a pathology term, here ``knee_peak`` (right-knee peak flexion above the brace's limit,
-averaged over the last 10 cycles). Beyond the paper, ``heading`` keeps the walk straight.
+averaged over the last 10 cycles). Beyond the paper, ``heading`` keeps the walk straight, and
+``flight`` and ``grf_peak`` (optional) ask for the realism of human walking.
 New terms register in ``TERMS`` without touching the optimiser.
 """
 
@@ -75,7 +76,32 @@ def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 1
     return float(max(abs(yaw[-1] - yaw[0]) / len(bounds) - tolerance_deg_per_cycle, 0.0))
 
 
-TERMS = {"failure": failure, "knee_peak": knee_peak, "heading": heading, "joint_range": joint_range, "speed": speed}
+def _last_cycles_grf(r: Rollout, last: float) -> np.ndarray:
+    """Vertical GRF (N, right and left) over the last ``last`` completed cycles (all steps when none)."""
+    bounds = r.cycle_bounds()[-int(last):]
+    return r.grf_vertical_n[bounds[0][0]:bounds[-1][1]] if bounds else r.grf_vertical_n
+
+
+def flight(r: Rollout, *, threshold_n: float = 20.0, last: float = 10.0, tolerance_pct: float = 0.5) -> float:
+    """Share of the last ``last`` cycles with both feet off the ground (%), beyond a tolerance, at
+    least 0 (human walking has no flight phase; ``sim.realism`` measures it per cycle)."""
+    g = _last_cycles_grf(r, last)
+    if g.shape[0] == 0:
+        return 0.0
+    return float(max(100.0 * np.mean(np.all(g <= threshold_n, axis=1)) - tolerance_pct, 0.0))
+
+
+def grf_peak(r: Rollout, *, body_weight_n: float = 608.2, limit_bw: float = 1.6, last: float = 10.0) -> float:
+    """95th percentile of either foot's vertical GRF over the last ``last`` cycles beyond
+    ``limit_bw`` body weights, at least 0 (landings that hit the ground too hard)."""
+    g = _last_cycles_grf(r, last)
+    if g.shape[0] == 0:
+        return 0.0
+    return float(max(np.percentile(g.max(axis=1), 95) / body_weight_n - limit_bw, 0.0))
+
+
+TERMS = {"failure": failure, "knee_peak": knee_peak, "heading": heading, "joint_range": joint_range, "speed": speed,
+         "flight": flight, "grf_peak": grf_peak}
 
 
 @dataclass(frozen=True)

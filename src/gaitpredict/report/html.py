@@ -181,7 +181,8 @@ def realism_rows(real: dict) -> list[dict]:
         mean = real.get("mean", {}).get(k)
         rows.append({"measure": k, "worst cycle": "-".join(f"{v:.2f}" for v in worst) if isinstance(worst, list) else worst,
                      "mean": mean if mean is not None else "-",
-                     "limit": {"max": f"<= {lim}", "min": f">= {lim}"}.get(kind, f"{lim[0]}-{lim[1]}" if lim else "-"),
+                     "limit": f"<= {lim}" if kind == "max" else f">= {lim}" if kind == "min" else
+                     f"{lim[0]}-{lim[1]}" if kind == "range" else "-",
                      "holds": {True: "yes", False: "NO"}.get(real.get("checks", {}).get(k), "-")})
     return rows
 
