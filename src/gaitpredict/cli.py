@@ -82,6 +82,10 @@ def cmd_data_show(args) -> int:
              "max_closure_gap_deg": f"{np.degrees(np.abs(c.closure_mismatch[angles])).max():.2f}"}
             for c in cycles]
     _print_table(rows)
+    if Path(args.name).suffix:  # a file: say what the reader dropped, flipped, filled or forgave
+        notes = list(dict.fromkeys(n for c in cycles for n in c.info.notes))
+        for note in notes:
+            print(f"note: {note}")
     if args.plot:
         from gaitpredict.report.plots import plot_cycles
 

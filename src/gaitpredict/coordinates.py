@@ -44,8 +44,17 @@ IGNORED = frozenset(
     }
 )
 
+#: Coordinates of other model families that another coordinate drives through a constraint
+#: (Rajagopal 2015 and the models derived from it: the patella's ``knee_angle_*_beta``). Accepted
+#: by the readers and dropped with a note: the model has no patella.
+COUPLED = frozenset({"knee_angle_r_beta", "knee_angle_l_beta"})
+
+#: Coordinates a file may lack because its model has no arms or no lumbar joint (gait2392 as used in
+#: OpenSim's gait tutorial, gait2354, leg-only models); filled from the built-in library's mean cycle.
+FILLABLE = frozenset(LUMBAR) | frozenset(f"{c}_{s}" for c in ARM for s in "rl")
+
 #: Every coordinate name a reader accepts.
-KNOWN = frozenset(COORDINATES) | frozenset(UNSUFFIXED) | IGNORED
+KNOWN = frozenset(COORDINATES) | frozenset(UNSUFFIXED) | IGNORED | COUPLED
 
 
 def index(name: str) -> int:

@@ -27,6 +27,8 @@ class ClipInfo:
     sample_rate_hz: float | None = None
     stride_time_s: float | None = None
     notes: tuple[str, ...] = ()
+    #: Coordinates the source did not have, filled from the built-in library's mean cycle.
+    filled_coordinates: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -98,7 +100,7 @@ class GaitCycle:
 def _info(meta: dict) -> ClipInfo:
     names = ClipInfo.__dataclass_fields__
     kw = {k: meta[k] for k in names if k in meta}
-    for k in ("coordinate_names", "units", "notes"):
+    for k in ("coordinate_names", "units", "notes", "filled_coordinates"):
         kw[k] = tuple(kw.get(k, ()))
     return ClipInfo(**kw)
 

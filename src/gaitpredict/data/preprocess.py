@@ -9,6 +9,7 @@ data by a half-cycle shift.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -155,29 +156,81 @@ def cycle_from_segment(clip: ReferenceClip, start: int, stop: int, *, nsample: i
                 sign = -1.0 if name in C.MIRROR_SIGN_FLIP else 1.0
                 values[:, j] = 0.5 * (values[:, j] + sign * np.roll(values[:, j], -half))
     absent = [n for n, f in zip(C.COORDINATES, filled) if not f]
+    missing = [n for n in absent if n not in C.FILLABLE]
+    if missing:
+        raise GaitError(f"{clip.info.source}: missing column(s) {', '.join(missing)}")
+    notes = clip.info.notes + (("left side rebuilt from the right by a half-cycle shift",) if rebuild_left else ())
     if absent:
-        raise GaitError(f"{clip.info.source}: missing column(s) {', '.join(absent)}")
+        mean = library_mean_cycle(nsample)
+        for n in absent:
+            values[:, C.index(n)] = mean[:, C.index(n)]
+        notes += (f"not in the file (its model has no such joint), filled from the built-in library's mean "
+                  f"C0 cycle: {', '.join(absent)}",)
     grf = np.zeros(0)
     if clip.grf_vertical_bw.size:
         g = clip.grf_vertical_bw[start:stop + 1]
         grf = np.interp(phase, s, g)
-    notes = clip.info.notes + (("left side rebuilt from the right by a half-cycle shift",) if rebuild_left else ())
     info = ClipInfo(source=clip.info.source, subject=clip.info.subject, trial=trial or clip.info.trial,
                     coordinate_names=C.COORDINATES,
                     units=tuple("m" if n in C.TRANSLATIONS else "rad" for n in C.COORDINATES),
-                    stride_time_s=period, notes=notes)
+                    stride_time_s=period, notes=notes, filled_coordinates=tuple(absent))
     return GaitCycle(info=info, values=values, stride_time_s=period, stride_length_m=stride,
                      closure_mismatch=mismatch, grf_vertical_bw=grf)
 
 
+@lru_cache(maxsize=4)
+def library_mean_cycle(nsample: int = 100) -> np.ndarray:
+    """Mean over the built-in library's C0 cycles of every coordinate (nsample x 29) at phases
+    ``k / nsample``, rad / m (``pelvis_tx`` as the periodic deviation). What fills the coordinates
+    a file lacks (arms, lumbar)."""
+    from gaitpredict.curves.curveset import default_library
+
+    phase = np.arange(nsample) / nsample
+    curves = [cs.evaluate(phase)[0] for cs in default_library()]
+    mean = np.mean(curves, axis=0)
+    j = C.index("pelvis_tx")
+    mean[:, j] -= np.mean([cs.stride_length_m for cs in default_library()]) * phase
+    mean.flags.writeable = False
+    return mean
+
+
+#: Shortest and longest plausible walking stride (s), for a file holding one cycle.
+_STRIDE_S = (0.6, 2.5)
+
+
+def single_cycle(clip: ReferenceClip) -> bool:
+    """Whether the clip is one gait cycle from right heel strike to right heel strike: no heel
+    strike inside it (away from its ends), a plausible stride time, and the right foot about as
+    far ahead of the pelvis at both ends as anywhere in the cycle (Zeni et al.'s heel-strike rule)."""
+    duration = float(clip.time[-1] - clip.time[0])
+    if not _STRIDE_S[0] <= duration <= _STRIDE_S[1]:
+        return False
+    cols = to_model_names(clip)
+    if "hip_flexion_r" not in cols or "knee_angle_r" not in cols:
+        return False
+    x = foot_forward_m(cols["hip_flexion_r"], cols["knee_angle_r"])
+    t = clip.time - clip.time[0]
+    inner = [i for i in detect_right_heel_strikes(clip) if 0.1 * duration < t[i] < 0.9 * duration]
+    top = x.max() - 0.15 * (x.max() - x.min())
+    return not inner and x[0] >= top and x[-1] >= top
+
+
 def cycles_from_clip(clip: ReferenceClip, *, nsample: int = 100, rebuild_left: bool | None = None) -> list[GaitCycle]:
     """Every gait cycle of a clip: the whole clip when it is one time-normalised cycle
-    (``info.stride_time_s`` set), else the strides between detected right heel strikes."""
+    (``info.stride_time_s`` set) or holds a single cycle (``single_cycle``), else the strides
+    between detected right heel strikes."""
     if clip.info.stride_time_s is not None:
         return [cycle_from_segment(clip, 0, len(clip.time) - 1, nsample=nsample, rebuild_left=rebuild_left)]
     strikes = detect_right_heel_strikes(clip)
+    if len(strikes) < 2 and single_cycle(clip):
+        from dataclasses import replace
+
+        one = replace(clip, info=replace(clip.info, notes=clip.info.notes + (
+            "the file holds a single gait cycle (right heel strike at both ends): used whole",)))
+        return [cycle_from_segment(one, 0, len(clip.time) - 1, nsample=nsample, rebuild_left=rebuild_left)]
     if len(strikes) < 2:
-        raise GaitError(f"{clip.info.source}: found {len(strikes)} right heel strike(s); need two for a cycle")
+        raise GaitError(f"{clip.info.source}: found {len(strikes)} right heel strike(s); need two for a cycle "
+                        "(or a file holding one cycle from right heel strike to right heel strike)")
     return [cycle_from_segment(clip, a, b, nsample=nsample, rebuild_left=rebuild_left, trial=f"{clip.info.trial}-{k + 1}")
             for k, (a, b) in enumerate(zip(strikes[:-1], strikes[1:]))]
 

@@ -1,13 +1,19 @@
 """Readers: one function per format, each returning ``ReferenceClip`` objects in SI units and rad.
 
 Every malformed input raises ``DataFormatError`` naming the file, the line or column, what was
-expected and what was found. The readers are stricter than OpenSim's own.
+expected and what was found. The readers are stricter than OpenSim's own where a file is corrupt,
+and take what OpenSim's tools write: OpenSim 4 full-path state columns
+(``/jointset/hip_r/hip_flexion_r/value``), OpenSim 3 state columns (``hip_flexion_r_u`` speeds),
+the gait2392 / gait2354 / Hamner / Rajagopal coordinate sets (docs/data.md has the table), and a
+header ``nRows`` one off from the body (OpenSim's own tutorial file ``crouch1.mot``). What a reader
+drops, flips or forgives is said in ``ClipInfo.notes``.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +54,112 @@ def _check_names(path: Path, names: list[str], line: int) -> None:
                                   line=line, column=col)
 
 
+#: Joint names of OpenSim 4 full-path columns that mark a Rajagopal-family model (knee positive in
+#: flexion).
+_RAJAGOPAL_JOINTS = ("walker_knee_r", "walker_knee_l", "patellofemoral_r", "patellofemoral_l")
+#: Muscle and other non-coordinate state variables of OpenSim 3 states files (``soleus_r.activation``).
+_STATE_SUFFIXES = ("activation", "fiber_length", "fiber_velocity", "excitation", "force", "length")
+#: gait2392's knee range (rad): a knee column far above it is positive in flexion (Rajagopal's).
+_GAIT2392_KNEE_MAX = math.radians(10.0)
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """How the file's columns become model coordinates: ``keep`` indices into the file's
+    coordinate columns (time excluded), their model ``names`` and ``signs``, and notes."""
+
+    keep: tuple[int, ...]
+    names: tuple[str, ...]
+    signs: tuple[float, ...]
+    notes: tuple[str, ...]
+    rajagopal: bool
+    #: Columns mapped through a model's own coordinates: that model's signs hold.
+    mapped: bool = False
+
+
+def _plan_columns(path: Path, names: list[str], line: int,
+                  coordinate_map: dict[str, tuple[str, float]] | None = None) -> _Columns:
+    """Map a file's column names (time excluded) to model coordinates.
+
+    ``coordinate_map`` maps a model's own coordinate names to (model coordinate, sign) (from
+    ``model.osim.coordinate_map``): the columns of a file written for that model.
+    """
+    coordinate_map = coordinate_map or {}
+    accepted = set(C.KNOWN) | set(coordinate_map)
+    keep, kept, signs = [], [], []
+    speeds, coupled, welded, states = [], [], [], []
+    rajagopal = False
+    seen: set[str] = set()
+    for col, raw in enumerate(names, start=2):
+        if raw in seen:
+            raise DataFormatError(path, f"duplicate column {raw!r}", line=line, column=col)
+        seen.add(raw)
+        name = raw
+        if raw.startswith("/"):
+            parts = raw.strip("/").split("/")
+            if len(parts) == 4 and parts[0] == "jointset" and parts[3] in ("value", "speed"):
+                rajagopal |= parts[1] in _RAJAGOPAL_JOINTS
+                if parts[3] == "speed":
+                    speeds.append(raw)
+                    continue
+                name = parts[2]
+            elif parts[0] in ("forceset", "controllerset", "probeset"):
+                states.append(raw)
+                continue
+            else:
+                raise DataFormatError(path, f"unknown state column {raw!r}; expected "
+                                      "/jointset/<joint>/<coordinate>/value or .../speed", line=line, column=col)
+        elif name.endswith("_u") and name[:-2] in accepted:
+            speeds.append(raw)  # OpenSim 3 states file: the coordinate's speed
+            continue
+        elif "." in name and name.rsplit(".", 1)[1] in _STATE_SUFFIXES:
+            states.append(raw)
+            continue
+        if name in coordinate_map:
+            model, sign = coordinate_map[name]
+        elif name in C.COUPLED:
+            coupled.append(name)
+            rajagopal = True
+            continue
+        elif name in C.IGNORED:
+            welded.append(name)
+            continue
+        elif name in C.KNOWN:
+            model, sign = name, 1.0
+        else:
+            close = difflib.get_close_matches(name, sorted(accepted), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            expected = "the model's or gait2392 names" if coordinate_map else "gait2392 names"
+            raise DataFormatError(path, f"unknown coordinate {name!r}{hint}; expected {expected}",
+                                  line=line, column=col)
+        if model in kept:
+            raise DataFormatError(path, f"duplicate column {model!r} ({raw!r} is the same coordinate)",
+                                  line=line, column=col)
+        keep.append(col - 2)
+        kept.append(model)
+        signs.append(float(sign))
+    notes = []
+    if speeds:
+        notes.append(f"{len(speeds)} speed column(s) dropped (speeds are taken from the angles): "
+                     + _short(speeds))
+    if coupled:
+        notes.append("coupled coordinate(s) dropped (driven by the knee angle in their model; this model "
+                     f"has no patella): {', '.join(coupled)}")
+    if welded:
+        notes.append(f"column(s) ignored (joint welded in the model): {', '.join(welded)}")
+    if states:
+        notes.append(f"{len(states)} non-coordinate state column(s) dropped (muscle states): " + _short(states))
+    flipped = [f"{m}" for m, s in zip(kept, signs) if s < 0]
+    if flipped:
+        notes.append(f"sign flipped to gait2392's convention (the model's axis points the other way): "
+                     f"{', '.join(flipped)}")
+    return _Columns(tuple(keep), tuple(kept), tuple(signs), tuple(notes), rajagopal, bool(coordinate_map))
+
+
+def _short(names: list[str], n: int = 3) -> str:
+    return ", ".join(names[:n]) + (f", ... ({len(names) - n} more)" if len(names) > n else "")
+
+
 def _parse_rows(path: Path, lines: list[str], first_line: int, ncol: int, sep: str | None) -> np.ndarray:
     rows = []
     for i, text in enumerate(lines):
@@ -72,8 +184,8 @@ def _parse_rows(path: Path, lines: list[str], first_line: int, ncol: int, sep: s
     return np.array(rows, dtype=float).reshape(-1, ncol)
 
 
-def _finish(path: Path, names: list[str], data: np.ndarray, in_degrees: bool, header_line: int,
-            *, source: str, trial: str) -> ReferenceClip:
+def _finish(path: Path, columns: _Columns, data: np.ndarray, in_degrees: bool, header_line: int,
+            *, source: str, trial: str, notes: tuple[str, ...] = ()) -> ReferenceClip:
     if data.shape[0] < 2:
         raise DataFormatError(path, f"expected at least two samples, found {data.shape[0]}")
     time = data[:, 0]
@@ -83,15 +195,9 @@ def _finish(path: Path, names: list[str], data: np.ndarray, in_degrees: bool, he
         k = int(bad[0])
         raise DataFormatError(path, f"time must increase: {time[k + 1]:g} s follows {time[k]:g} s",
                               line=header_line + k + 2, column=1)
-    values = data[:, 1:].copy()
-    keep, kept_names, notes = [], [], []
-    for j, name in enumerate(names):
-        if name in C.IGNORED:
-            notes.append(f"column {name} ignored (joint welded in the model)")
-            continue
-        keep.append(j)
-        kept_names.append(name)
-    values = values[:, keep]
+    values = data[:, 1:][:, list(columns.keep)] * np.array(columns.signs)
+    kept_names = columns.names
+    notes = tuple(notes) + columns.notes
     units = []
     for j, name in enumerate(kept_names):
         if name in C.TRANSLATIONS:
@@ -105,16 +211,36 @@ def _finish(path: Path, names: list[str], data: np.ndarray, in_degrees: bool, he
             if peak > TWO_PI:
                 raise DataFormatError(path, f"radians declared (inDegrees=no) but |{name}| reaches {peak:g}; "
                                       "values look like degrees", column=name)
+    notes += _knee_convention(values, kept_names, columns)
     rate = 1.0 / float(np.median(steps))
     info = ClipInfo(source=source, subject="", trial=trial, coordinate_names=tuple(kept_names),
-                    units=tuple(units), sample_rate_hz=rate, notes=tuple(notes))
+                    units=tuple(units), sample_rate_hz=rate, notes=notes)
     return ReferenceClip(info=info, time=time, values=values)
 
 
-def read_storage(path: str | Path) -> ReferenceClip:
+def _knee_convention(values: np.ndarray, names: tuple[str, ...], columns: _Columns) -> tuple[str, ...]:
+    """Flip knee angles written positive in flexion (Rajagopal family) to gait2392's negative
+    flexion, in place; returns the note. A file mapped through a model keeps that model's signs."""
+    knees = [j for j, n in enumerate(names) if n in ("knee_angle_r", "knee_angle_l")]
+    if not knees or columns.mapped:
+        return ()
+    positive = all(float(values[:, j].max()) > 3 * _GAIT2392_KNEE_MAX
+                   and float(values[:, j].min()) > -_GAIT2392_KNEE_MAX for j in knees)
+    if not (columns.rajagopal or positive):
+        return ()
+    for j in knees:
+        values[:, j] = -values[:, j]
+    why = ("a Rajagopal-family file" if columns.rajagopal
+           else f"the knee stays above gait2392's range (max {math.degrees(_GAIT2392_KNEE_MAX):.0f} deg)")
+    return (f"knee angle positive in flexion ({why}): sign flipped to gait2392's negative flexion",)
+
+
+def read_storage(path: str | Path, *, coordinate_map: dict[str, tuple[str, float]] | None = None) -> ReferenceClip:
     """Read an OpenSim Storage file (``.mot``/``.sto``, header version 1 or 2, tabs or spaces).
 
-    ``inDegrees=yes|no`` is honoured; ``nRows``/``nColumns`` are checked against the body.
+    ``inDegrees=yes|no`` is honoured; ``nRows``/``nColumns`` are checked against the body (a
+    ``nRows`` one off is a warning note, as OpenSim reads such files). ``coordinate_map``: the
+    columns of a file written for a model with its own coordinate names (``model.osim``).
     """
     path = Path(path)
     lines = _read_text(path)
@@ -137,24 +263,30 @@ def read_storage(path: str | Path) -> ReferenceClip:
     names = [c.strip() for c in (head.split(sep) if sep else head.split())]
     if names[0].lower() != "time":
         raise DataFormatError(path, f"first column must be 'time', found {names[0]!r}", line=end + 2, column=1)
-    _check_names(path, names[1:], end + 2)
+    columns = _plan_columns(path, names[1:], end + 2, coordinate_map)
     data = _parse_rows(path, lines[end + 2:], end + 3, len(names), sep)
     degrees = header.get("indegrees", "no").lower()
     if degrees not in ("yes", "no"):
         raise DataFormatError(path, f"inDegrees must be yes or no, found {degrees!r}")
+    notes = []
     for key, actual in (("nrows", data.shape[0]), ("ncolumns", len(names))):
         if key in header:
             try:
                 declared = int(header[key])
             except ValueError:
                 raise DataFormatError(path, f"{key} must be an integer, found {header[key]!r}") from None
-            if declared != actual:
+            if key == "nrows" and abs(declared - actual) == 1:
+                # OpenSim's own tools write and read such files (its tutorial's crouch1.mot).
+                notes.append(f"warning: header declares nRows={declared} but the body has {actual} rows; "
+                             f"read {actual}")
+            elif declared != actual:
                 raise DataFormatError(path, f"header declares {key}={declared} but the body has {actual} "
                                       "(truncated file?)")
-    return _finish(path, names[1:], data, degrees == "yes", end + 1, source=str(path), trial=path.stem)
+    return _finish(path, columns, data, degrees == "yes", end + 1, source=str(path), trial=path.stem,
+                   notes=tuple(notes))
 
 
-def read_csv(path: str | Path) -> ReferenceClip:
+def read_csv(path: str | Path, *, coordinate_map: dict[str, tuple[str, float]] | None = None) -> ReferenceClip:
     """Read a plain CSV: optional first line ``# units=deg`` or ``# units=rad`` (default deg),
     then a header row ``time,<coordinate>,...`` with gait2392 names, then one row per sample.
     Time in s, angles in the declared unit, translations in m.
@@ -174,9 +306,9 @@ def read_csv(path: str | Path) -> ReferenceClip:
     names = [c.strip() for c in lines[start].split(",")]
     if names[0].lower() != "time":
         raise DataFormatError(path, f"first column must be 'time', found {names[0]!r}", line=start + 1, column=1)
-    _check_names(path, names[1:], start + 1)
+    columns = _plan_columns(path, names[1:], start + 1, coordinate_map)
     data = _parse_rows(path, lines[start + 1:], start + 2, len(names), ",")
-    return _finish(path, names[1:], data, in_degrees, start, source=str(path), trial=path.stem)
+    return _finish(path, columns, data, in_degrees, start, source=str(path), trial=path.stem)
 
 
 def read_falisse_mat(path: str | Path) -> list[ReferenceClip]:
@@ -240,22 +372,22 @@ def read_falisse_ik_average(path: str | Path) -> ReferenceClip:
         raise DataFormatError(path, f"expected the Falisse IK average layout ({exc})") from None
     if cols[0] != "time":
         raise DataFormatError(path, f"first column must be 'time', found {cols[0]!r}", column=1)
-    _check_names(path, cols[1:], 0)
-    clip = _finish(path, cols[1:], data, True, 0, source=f"falisse2019:{path.name}", trial="IK-average")
+    clip = _finish(path, _plan_columns(path, cols[1:], 0), data, True, 0, source=f"falisse2019:{path.name}",
+                   trial="IK-average")
     info = clip.info
     object.__setattr__(info, "stride_time_s", float(data[-1, 0] - data[0, 0]))
     object.__setattr__(info, "subject", "subject1")
     return clip
 
 
-def read_any(path: str | Path) -> list[ReferenceClip]:
+def read_any(path: str | Path, *, coordinate_map: dict[str, tuple[str, float]] | None = None) -> list[ReferenceClip]:
     """Read a file by its extension (``.mot``, ``.sto``, ``.csv``, ``.mat``)."""
     path = Path(path)
     ext = path.suffix.lower()
     if ext in (".mot", ".sto"):
-        return [read_storage(path)]
+        return [read_storage(path, coordinate_map=coordinate_map)]
     if ext == ".csv":
-        return [read_csv(path)]
+        return [read_csv(path, coordinate_map=coordinate_map)]
     if ext == ".mat":
         return read_falisse_mat(path)
     raise DataFormatError(path, f"unknown extension {ext!r}; expected .mot, .sto, .csv or .mat")
