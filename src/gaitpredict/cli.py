@@ -93,6 +93,31 @@ def cmd_data_show(args) -> int:
     return 0
 
 
+# -- model ------------------------------------------------------------------------------------
+
+def cmd_model_build(args) -> int:
+    from gaitpredict.model import osim
+
+    out = Path(args.out) if args.out else Path(Path(args.model).stem)
+    summary = osim.build(args.model, out)
+    print(f"model {summary['model']}: {summary['total_mass_kg']:.2f} kg in the .osim, "
+          f"{summary['mujoco_mass_kg']:.2f} kg in MuJoCo, {summary['nv']} DOF, {summary['nu']} servos")
+    for note in summary["notes"]:
+        print(f"note: {note}")
+    print(f"figures: {summary['figures']}")
+    print(f"mjcf: {summary['mjcf']}")
+    return 0
+
+
+def _add_model_commands(sub) -> None:
+    m = sub.add_parser("model", help="the subject's skeleton: build it from an OpenSim model").add_subparsers(
+        dest="model_cmd", required=True)
+    b = m.add_parser("build", help="read an OpenSim model (.osim) into segment figures and a MuJoCo model")
+    b.add_argument("model", help="OpenSim model file (.osim), gait2392 family")
+    b.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the model file's stem)")
+    b.set_defaults(func=cmd_model_build)
+
+
 # -- parser -----------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_data_show)
 
     _add_stage_commands(sub)
+    _add_model_commands(sub)
     return p
 
 

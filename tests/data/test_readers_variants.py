@@ -12,7 +12,7 @@ from gaitpredict.data import preprocess, readers
 from gaitpredict.errors import DataFormatError, GaitError
 
 #: gait2392 coordinates of OpenSim's gait tutorial IK file (no arms; mtp present, locked).
-TUTORIAL_COLUMNS = (C.PELVIS + tuple(f"{c}_r" for c in preprocess.C.LEG) + ("mtp_angle_r",)
+TUTORIAL_COLUMNS = (C.PELVIS + tuple(f"{c}_r" for c in C.LEG) + ("mtp_angle_r",)
                     + tuple(f"{c}_l" for c in C.LEG) + ("mtp_angle_l",) + C.LUMBAR)
 
 

@@ -1,0 +1,634 @@
+"""A subject's segment figures read from an OpenSim model file (``.osim`` XML; no ``opensim`` package).
+
+``read_figures(path)`` returns the figures in the schema of ``subject1.json`` (what
+``skeleton.build_mjcf`` consumes): per body its mass (kg), centre of mass (m, body frame), principal
+inertia (kg m^2), parent, joint location in the parent (m), coordinate ranges (rad or m) and rotation
+axes (unit vectors in the parent and child frames, which coincide at zero angles), plus the foot
+contact block and a map from the model's coordinate names to the skeleton's.
+
+Joints are recognised by the bodies they connect (pelvis-femur = hip, femur-tibia = knee, ...), not
+by coordinate names; each rotational coordinate is matched to the joint's canonical axis (gait2392's)
+it is closest to, named after it, and its sign is the sign of its axis against the canonical one:
+a model whose ``knee_flex_r`` turns about -z (positive in flexion) gives ``knee_angle_r`` with sign
+-1. Supported: OpenSim 3 (joints inside bodies) and OpenSim 4 (JointSet with offset frames) files
+of the gait2392 family: ``CustomJoint`` with a ``SpatialTransform``, ``PinJoint``, ``WeldJoint``.
+Approximations, each written in the figures' ``notes``:
+
+- a translation that is a function of a coordinate (gait2392's knee: the tibia slides along the
+  femur with the knee angle) is frozen at the coordinate's default value: a pin joint; the note
+  gives how far the knee centre moves over the walking range in the model;
+- a model without arms (OpenSim's gait tutorial subject: the torso carries head, arms and trunk)
+  gets subject1's arms scaled to its leg length and body mass, their mass taken from the torso so the
+  total stays the model's;
+- a joint coordinate the model lacks (a welded lumbar joint) turns about the canonical axis;
+- contact spheres are subject1's scaled by foot length: their heights are calibrated on subject1's
+  C0 cycles (``calibrate``), not on this subject's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import itertools
+import json
+import math
+import threading
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gaitpredict import coordinates as C
+from gaitpredict.errors import DataFormatError
+
+_Z, _X, _Y = (0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
+
+#: Joints of the skeleton by the bodies they connect (parent, child; side suffix removed): the
+#: joint's name and its rotational coordinates with their canonical right-side axes (gait2392's,
+#: as in subject1.json); the left side's axes are mirrored through the sagittal plane.
+JOINTS: dict[tuple[str, str], tuple[str, tuple[tuple[str, tuple[float, float, float]], ...]]] = {
+    ("ground", "pelvis"): ("pelvis", (("pelvis_tilt", _Z), ("pelvis_list", _X), ("pelvis_rotation", _Y))),
+    ("pelvis", "femur"): ("hip", (("hip_flexion", _Z), ("hip_adduction", _X), ("hip_rotation", _Y))),
+    ("femur", "tibia"): ("knee", (("knee_angle", _Z),)),
+    ("tibia", "talus"): ("ankle", (("ankle_angle", (-0.10501355, -0.17402245, 0.97912632)),)),
+    ("talus", "calcn"): ("subtalar", (("subtalar_angle", (0.78717961, 0.60474746, -0.12094949)),)),
+    ("calcn", "toes"): ("mtp", (("mtp_angle", (-0.5809544, 0.0, 0.81393611)),)),
+    ("pelvis", "torso"): ("lumbar", (("lumbar_extension", _Z), ("lumbar_bending", _X), ("lumbar_rotation", _Y))),
+    ("torso", "humerus"): ("shoulder", (("arm_flex", _Z), ("arm_add", _X), ("arm_rot", _Y))),
+    ("humerus", "ulna"): ("elbow", (("elbow_flex", (0.22604696, 0.022269, 0.97386183)),)),
+    ("ulna", "radius"): ("radioulnar", (("pro_sup", (0.05639803, 0.99840646, 0.001952)),)),
+    ("radius", "hand"): ("wrist", (("wrist_flex", _Z), ("wrist_dev", _X))),
+}
+#: The pelvis's translations (free joint), canonical axes.
+PELVIS_TRANSLATIONS = (("pelvis_tx", _X), ("pelvis_ty", _Y), ("pelvis_tz", _Z))
+#: Bodies the skeleton needs from every model; the arm bodies come all or none.
+LEG_BODIES = ("pelvis",) + tuple(f"{b}_{s}" for s in "rl" for b in ("femur", "tibia", "talus", "calcn", "toes")) + ("torso",)
+ARM_BODIES = tuple(f"{b}_{s}" for s in "rl" for b in ("humerus", "ulna", "radius", "hand"))
+#: A matched axis must lie within this angle of its canonical axis (deg).
+MAX_AXIS_ANGLE_DEG = 45.0
+#: Knee flexion range of walking (rad, gait2392 sign), over which a frozen knee translation's error is measured.
+WALKING_KNEE_RAD = (-math.radians(75.0), 0.0)
+#: Range given to a coordinate the model lacks (rad).
+DEFAULT_RANGE_RAD = (-math.pi / 2, math.pi / 2)
+SUPPORTED_JOINTS = ("CustomJoint", "PinJoint", "WeldJoint")
+
+
+def _mirror(axis) -> tuple[float, float, float]:
+    """A rotation axis mirrored through the sagittal (x-y) plane: an axial vector keeps z, flips x, y."""
+    return (-axis[0], -axis[1], axis[2])
+
+
+def _side(body: str) -> str:
+    return body[-1] if body.endswith(("_r", "_l")) else ""
+
+
+def _base(body: str) -> str:
+    return body[:-2] if _side(body) else body
+
+
+def canonical(joint: tuple[str, str], side: str) -> list[tuple[str, np.ndarray]]:
+    """The canonical coordinates of a joint (parent, child bases) on a side: names and unit axes."""
+    out = []
+    for base, axis in JOINTS[joint][1]:
+        a = np.array(_mirror(axis) if side == "l" else axis, dtype=float)
+        out.append((f"{base}_{side}" if side else base, a / np.linalg.norm(a)))
+    return out
+
+
+# -- XML ----------------------------------------------------------------------------------------
+
+class _Reader:
+    """Numbers and vectors out of the XML, each failure a one-line error naming the file."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def fail(self, message: str):
+        raise DataFormatError(self.path, message)
+
+    def text(self, elem: ET.Element, tag: str, what: str, default: str | None = None) -> str:
+        child = elem.find(tag)
+        if child is None or child.text is None or not child.text.strip():
+            if default is not None:
+                return default
+            self.fail(f"{what}: expected a <{tag}> element")
+        return child.text.strip()
+
+    def numbers(self, elem: ET.Element, tag: str, what: str, n: int | None = None,
+                default: str | None = None) -> list[float]:
+        raw = self.text(elem, tag, what, default)
+        try:
+            vals = [float(v) for v in raw.split()]
+        except ValueError:
+            self.fail(f"{what}: <{tag}> expected numbers, found {raw!r}")
+        if n is not None and len(vals) != n:
+            self.fail(f"{what}: <{tag}> expected {n} numbers, found {len(vals)} ({raw!r})")
+        if not all(math.isfinite(v) for v in vals):
+            self.fail(f"{what}: <{tag}> expected finite numbers, found {raw!r}")
+        return vals
+
+
+def _function(rd: _Reader, axis_elem: ET.Element, what: str):
+    """The transform function of a TransformAxis: (kind, f, slope) with kind constant, linear or spline."""
+    fun = None
+    for child in axis_elem:
+        if child.tag in ("coordinates", "axis"):
+            continue
+        fun = child
+        break
+    if fun is None:
+        return "constant", (lambda q: 0.0), 0.0
+    if fun.tag == "function":  # OpenSim 3 wraps the function in <function>
+        inner = list(fun)
+        if not inner:
+            return "constant", (lambda q: 0.0), 0.0
+        fun = inner[0]
+    return _parse_function(rd, fun, what)
+
+
+def _parse_function(rd: _Reader, fun: ET.Element, what: str):
+    tag = fun.tag
+    if tag == "Constant":
+        v = rd.numbers(fun, "value", what, 1)[0]
+        return "constant", (lambda q, v=v: v), 0.0
+    if tag == "LinearFunction":
+        a, b = rd.numbers(fun, "coefficients", what, 2)
+        if b != 0.0:
+            rd.fail(f"{what}: LinearFunction with an offset ({b:g}) is not supported; expected coefficients 'a 0'")
+        return "linear", (lambda q, a=a: a * q), a
+    if tag == "MultiplierFunction":
+        scale = rd.numbers(fun, "scale", what, 1)[0]
+        inner = fun.find("function")
+        inner = list(inner)[0] if inner is not None and len(inner) else None
+        if inner is None:
+            rd.fail(f"{what}: MultiplierFunction without a function")
+        kind, f, slope = _parse_function(rd, inner, what)
+        return kind, (lambda q, f=f, s=scale: s * f(q)), slope * scale
+    if tag in ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction"):
+        x = np.array(rd.numbers(fun, "x", what))
+        y = np.array(rd.numbers(fun, "y", what))
+        if x.size != y.size or x.size < 2 or np.any(np.diff(x) <= 0):
+            rd.fail(f"{what}: {tag} expected increasing x and as many y values")
+        f = (lambda q, x=x, y=y: float(np.interp(q, x, y))) if tag == "PiecewiseLinearFunction" else _fmm_spline(x, y)
+        return "spline", f, float("nan")
+    rd.fail(f"{what}: transform function {tag} is not supported; expected Constant, LinearFunction, "
+            "MultiplierFunction or a spline")
+
+
+def _fmm_spline(x: np.ndarray, y: np.ndarray):
+    """The cubic spline of SIMM and OpenSim's SimmSpline (Forsythe, Malcolm and Moler 1977: end
+    third derivatives from the cubics through the first and last four points)."""
+    n = x.size
+    if n < 3:
+        return lambda q: float(np.interp(q, x, y))
+    d = np.diff(x)
+    b = np.empty(n)
+    c = np.zeros(n)
+    b[0], b[-1] = -d[0], -d[-1]
+    slopes = np.diff(y) / d
+    b[1:-1] = 2 * (d[:-1] + d[1:])
+    c[1:-1] = slopes[1:] - slopes[:-1]
+    if n > 3:
+        c0 = c[2] / (x[3] - x[1]) - c[1] / (x[2] - x[0])
+        cn = c[-2] / (x[-1] - x[-3]) - c[-3] / (x[-2] - x[-4])
+        c[0] = c0 * d[0] ** 2 / (x[3] - x[0])
+        c[-1] = -cn * d[-1] ** 2 / (x[-1] - x[-4])
+    dd = np.append(d, d[-1])
+    for i in range(1, n):
+        t = dd[i - 1] / b[i - 1]
+        b[i] -= t * dd[i - 1]
+        c[i] -= t * c[i - 1]
+    sigma = np.empty(n)
+    sigma[-1] = c[-1] / b[-1]
+    for i in range(n - 2, -1, -1):
+        sigma[i] = (c[i] - dd[i] * sigma[i + 1]) / b[i]
+    bb = np.empty(n)
+    bb[:-1] = slopes - d * (sigma[1:] + 2 * sigma[:-1])
+    bb[-1] = slopes[-1] + d[-1] * (sigma[-2] + 2 * sigma[-1])
+    cc = 3 * sigma
+    ddd = np.append((sigma[1:] - sigma[:-1]) / d, (sigma[-1] - sigma[-2]) / d[-1])
+
+    def f(q: float) -> float:
+        i = int(np.clip(np.searchsorted(x, q, side="right") - 1, 0, n - 1))
+        h = q - x[i]
+        return float(y[i] + h * (bb[i] + h * (cc[i] + h * ddd[i])))
+
+    return f
+
+
+def _rotation(ori) -> np.ndarray:
+    """OpenSim's body-fixed X-Y-Z orientation (rad) as a rotation matrix."""
+    return Rotation.from_euler("XYZ", ori).as_matrix()
+
+
+# -- the model's bodies and joints ---------------------------------------------------------------
+
+def _parse(path: Path):
+    rd = _Reader(path)
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise DataFormatError(path, f"malformed XML ({exc}); expected an OpenSim model (.osim)",
+                              line=exc.position[0]) from None
+    except OSError as exc:
+        raise DataFormatError(path, f"cannot read file ({exc.strerror})") from None
+    model = root if root.tag == "Model" else root.find("Model")
+    if model is None:
+        rd.fail(f"expected an <OpenSimDocument> with a <Model>, found <{root.tag}>")
+    bodyset = model.find("BodySet/objects")
+    if bodyset is None:
+        rd.fail("expected a <BodySet> with <objects>")
+    bodies, joints = {}, []
+    for b in bodyset.findall("Body"):
+        name = b.get("name", "")
+        what = f"body {name}"
+        mass = rd.numbers(b, "mass", what, 1)[0]
+        if mass < 0:
+            rd.fail(f"{what}: expected a non-negative mass, found {mass:g}")
+        com = rd.numbers(b, "mass_center", what, 3, default="0 0 0")
+        if b.find("inertia") is not None:  # OpenSim 4: Ixx Iyy Izz Ixy Ixz Iyz
+            inertia = rd.numbers(b, "inertia", what, 6)
+        else:
+            inertia = [rd.numbers(b, f"inertia_{k}", what, 1, default="0")[0] for k in ("xx", "yy", "zz", "xy", "xz", "yz")]
+        bodies[name] = {"mass": mass, "mass_center": com, "inertia": inertia}
+        holder = b.find("Joint")  # OpenSim 3: the joint to the parent lives in the child body
+        if holder is not None and len(holder):
+            joints.append((list(holder)[0], name))
+    jointset = model.find("JointSet/objects")
+    if jointset is not None:
+        joints += [(j, None) for j in jointset]
+    return rd, model, bodies, joints
+
+
+def _frame_v4(rd: _Reader, joint: ET.Element, socket: str, what: str):
+    """(body, translation, orientation) of a joint's parent or child frame in an OpenSim 4 file."""
+    ref = rd.text(joint, f"socket_{socket}_frame", what, default="") or rd.text(
+        joint, f"socket_{socket}_frame_connectee_name", what, default="")
+    if not ref:
+        rd.fail(f"{what}: expected <socket_{socket}_frame>")
+    for frame in joint.findall("frames/PhysicalOffsetFrame"):
+        if frame.get("name") == ref:
+            parent = rd.text(frame, "socket_parent", what, default="") or rd.text(
+                frame, "socket_parent_connectee_name", what, default="")
+            return (parent.rstrip("/").split("/")[-1], rd.numbers(frame, "translation", what, 3, default="0 0 0"),
+                    rd.numbers(frame, "orientation", what, 3, default="0 0 0"))
+    return ref.rstrip("/").split("/")[-1], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+
+
+def _joint_frames(rd: _Reader, joint: ET.Element, owner: str | None, what: str):
+    if owner is not None:  # OpenSim 3
+        parent = rd.text(joint, "parent_body", what)
+        return (parent, rd.numbers(joint, "location_in_parent", what, 3, default="0 0 0"),
+                rd.numbers(joint, "orientation_in_parent", what, 3, default="0 0 0"),
+                owner, rd.numbers(joint, "location", what, 3, default="0 0 0"),
+                rd.numbers(joint, "orientation", what, 3, default="0 0 0"))
+    parent, pt, po = _frame_v4(rd, joint, "parent", what)
+    child, ct, co = _frame_v4(rd, joint, "child", what)
+    return parent, pt, po, child, ct, co
+
+
+def _coordinates(rd: _Reader, joint: ET.Element, what: str) -> dict[str, dict]:
+    out = {}
+    for c in joint.findall("CoordinateSet/objects/Coordinate") + joint.findall("coordinates/Coordinate"):
+        name = c.get("name", "")
+        cw = f"{what}, coordinate {name}"
+        out[name] = {"range": rd.numbers(c, "range", cw, 2),
+                     "default": rd.numbers(c, "default_value", cw, 1, default="0")[0],
+                     "translational": rd.text(c, "motion_type", cw, default="rotational") == "translational"}
+    return out
+
+
+def _transform_axes(rd: _Reader, joint: ET.Element, jtype: str, coords: dict, what: str):
+    """(rotations, translations): lists of (coordinate or None, axis, kind, f, slope)."""
+    if jtype == "WeldJoint":
+        return [], []
+    if jtype == "PinJoint":
+        if len(coords) != 1:
+            rd.fail(f"{what}: expected one coordinate, found {len(coords)}")
+        return [(next(iter(coords)), np.array(_Z), "linear", (lambda q: q), 1.0)], []
+    rot, trans = [], []
+    st = joint.find("SpatialTransform")
+    if st is None:
+        rd.fail(f"{what}: CustomJoint without a <SpatialTransform>")
+    for ax in st.findall("TransformAxis"):
+        axname = ax.get("name", "")
+        aw = f"{what}, {axname}"
+        names = rd.text(ax, "coordinates", aw, default="").split()
+        axis = np.array(rd.numbers(ax, "axis", aw, 3))
+        norm = float(np.linalg.norm(axis))
+        if norm == 0.0:
+            rd.fail(f"{aw}: expected a non-zero axis")
+        kind, f, slope = _function(rd, ax, aw)
+        if len(names) > 1:
+            rd.fail(f"{aw}: a function of several coordinates ({', '.join(names)}) is not supported")
+        name = names[0] if names else None
+        if name is not None and name not in coords:
+            rd.fail(f"{aw}: coordinate {name!r} is not one of the joint's ({', '.join(coords)})")
+        if name is None or kind == "constant":
+            kind, slope, name = "constant", 0.0, None
+        if abs(norm - 1.0) > 1e-6:  # keep the file's digits when it is a unit vector already
+            axis = axis / norm
+        entry = (name, axis, kind, f, slope)
+        (rot if axname.startswith("rotation") else trans).append(entry)
+    return rot, trans
+
+
+def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
+    """The segment figures of an OpenSim model (schema of ``subject1.json``; module docstring).
+
+    ``template``: the figures whose arms and contact spheres a model without them borrows
+    (default: the built-in subject1's).
+    """
+    path = Path(path)
+    rd, model, raw_bodies, raw_joints = _parse(path)
+    if template is None:
+        from gaitpredict.model import skeleton
+
+        template = skeleton.figures()
+    notes: list[str] = []
+    coordinate_map: dict[str, list] = {}
+    bodies: dict[str, dict] = {}
+    seen_children: set[str] = set()
+    for joint, owner in raw_joints:
+        jname = joint.get("name", "")
+        jtype = joint.tag
+        what = f"joint {jname} ({jtype})"
+        if jtype not in SUPPORTED_JOINTS:
+            rd.fail(f"{what}: joint type {jtype} is not supported; expected one of {', '.join(SUPPORTED_JOINTS)}")
+        parent, pt, po, child, ct, co = _joint_frames(rd, joint, owner, what)
+        key = (_base(parent), _base(child))
+        if key not in JOINTS or (_side(parent) and _side(parent) != _side(child)):
+            rd.fail(f"{what} connects {parent} to {child}: not a joint of the gait2392 skeleton "
+                    f"(expected e.g. pelvis-femur_r, femur_r-tibia_r, tibia_r-talus_r)")
+        if child not in raw_bodies:
+            rd.fail(f"{what}: child body {child!r} is not in the BodySet")
+        if child in seen_children:
+            rd.fail(f"{what}: body {child} has a second parent joint (closed chains are not supported)")
+        seen_children.add(child)
+        if any(abs(v) > 1e-12 for v in ct):
+            rd.fail(f"{what}: the joint frame is offset from {child}'s origin by {ct}; expected 0 0 0 "
+                    "(gait2392 models place the joint at the child's origin)")
+        if not np.allclose(_rotation(po), _rotation(co), atol=1e-9):
+            rd.fail(f"{what}: parent and child joint frames are oriented differently ({po} vs {co}); "
+                    "expected equal orientations (the skeleton's bodies keep their parent's orientation)")
+        R = _rotation(po)
+        coords = _coordinates(rd, joint, what)
+        rot, trans = _transform_axes(rd, joint, jtype, coords, what)
+        body = _figure_body(rd, raw_bodies[child], parent, f"body {child}")
+        location = np.array(pt, dtype=float)
+        side = _side(child)
+        # translations: constants fold into the joint location; a coordinate's spline is frozen (pin)
+        for name, axis, kind, f, _ in trans:
+            if kind == "constant":
+                location = location + R @ axis * f(0.0)
+            elif key == ("ground", "pelvis") and kind == "linear":
+                continue  # the pelvis's free joint
+            elif kind == "spline":
+                q0 = coords[name]["default"]
+                location = location + R @ axis * f(q0)
+            else:
+                rd.fail(f"{what}: a translation linear in {name} is not supported outside the pelvis")
+        frozen = [(name, axis, f) for name, axis, kind, f, _ in trans if kind == "spline"]
+        if len({f[0] for f in frozen}) > 1:
+            rd.fail(f"{what}: translations driven by several coordinates are not supported")
+        if frozen:
+            notes.append(_frozen_note(jname, frozen, coords))
+        body["location_in_parent"] = [float(v) for v in location]
+        # rotations: matched to the canonical axes, named after them, signed by them
+        axes = [(name, R @ axis * slope) for name, axis, kind, f, slope in rot if kind == "linear"]
+        bad = [name for name, axis, kind, f, slope in rot if kind == "spline"]
+        if bad:
+            rd.fail(f"{what}: a rotation that is a spline of {bad[0]} (a coupled rotation) is not supported")
+        for name, _, kind, _, slope in rot:
+            if kind == "linear" and abs(abs(slope) - 1.0) > 1e-9:
+                rd.fail(f"{what}: coordinate {name} turns at {slope:g} times its value; expected 1 or -1")
+        body["coordinates"], body["rotation_axes"] = _match_axes(rd, what, key, side, axes, coords, coordinate_map,
+                                                                 notes)
+        if key == ("ground", "pelvis"):
+            for name, slope, cname in _match_translations(rd, what, trans):
+                lo, hi = coords[name]["range"]
+                sign = 1.0 if slope > 0 else -1.0
+                body["coordinates"][cname] = sorted([sign * lo, sign * hi])
+                coordinate_map[name] = [cname, sign]
+        bodies[child] = body
+    if "ground" in raw_bodies and raw_bodies["ground"]["mass"] == 0.0:
+        raw_bodies.pop("ground")
+    missing = [b for b in LEG_BODIES if b not in bodies]
+    if missing:
+        rd.fail(f"expected the gait2392 bodies {', '.join(LEG_BODIES)} each with a joint to its parent; "
+                f"missing: {', '.join(missing)}")
+    arms = [b for b in ARM_BODIES if b in bodies]
+    if arms and len(arms) != len(ARM_BODIES):
+        rd.fail(f"expected all arm bodies ({', '.join(ARM_BODIES)}) or none; found only {', '.join(arms)}")
+    extra = sorted(set(raw_bodies) - set(bodies) - {"ground"})
+    if extra:
+        rd.fail(f"bodies without a joint to the skeleton: {', '.join(extra)}")
+    total = float(sum(b["mass"] for b in raw_bodies.values()))
+    if not arms:
+        _borrow_arms(rd, bodies, template, total, notes)
+    _add_missing_coordinates(bodies, notes)
+    contacts = _contacts(bodies, template, notes)
+    name = model.get("name", path.stem)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return {
+        "source": f"Segment figures of the OpenSim model {name} ({path.name}, sha256 {digest[:16]}...), read by "
+                  "gaitpredict model build: per body mass (kg), centre of mass (m, body frame), principal "
+                  "inertia (kg m^2), parent, joint location in parent (m), coordinate ranges (rad or m) and "
+                  "rotation axes.",
+        "model_name": name,
+        "total_mass_kg": total,
+        "bodies": {b: bodies[b] for b in (LEG_BODIES[:11] + ("torso",) + ARM_BODIES) if b in bodies},
+        "contacts": contacts,
+        "coordinate_map": coordinate_map,
+        "notes": notes,
+    }
+
+
+def _figure_body(rd: _Reader, raw: dict, parent: str, what: str) -> dict:
+    xx, yy, zz, xy, xz, yz = raw["inertia"]
+    if max(abs(xy), abs(xz), abs(yz)) > 1e-9 * max(abs(xx), abs(yy), abs(zz), 1e-12):
+        # the skeleton's inertias are diagonal in the body's axes (gait2392's products are all zero)
+        rd.fail(f"{what}: products of inertia ({xy:g}, {xz:g}, {yz:g}) are not supported; expected 0")
+    return {"mass": raw["mass"], "mass_center": [float(v) for v in raw["mass_center"]],
+            "inertia_xx_yy_zz": [xx, yy, zz], "parent": parent}
+
+
+def _match_axes(rd, what, key, side, axes, coords, coordinate_map, notes):
+    """Model rotational coordinates -> canonical ones by nearest axis; returns (ranges, rotation_axes)."""
+    canon = canonical(key, side)
+    if len(axes) > len(canon):
+        rd.fail(f"{what}: {len(axes)} rotational coordinates, expected at most {len(canon)} for a {JOINTS[key][0]}")
+    best, best_score = None, -1.0
+    for perm in itertools.permutations(range(len(canon)), len(axes)):
+        score = sum(abs(float(np.dot(a, canon[k][1]))) for (_, a), k in zip(axes, perm))
+        if score > best_score:
+            best, best_score = perm, score
+    ranges, rotation_axes = {}, []
+    for (name, axis), k in zip(axes, best or ()):
+        cname, caxis = canon[k]
+        dot = float(np.dot(axis, caxis))
+        angle = math.degrees(math.acos(min(1.0, abs(dot))))
+        if angle > MAX_AXIS_ANGLE_DEG:
+            rd.fail(f"{what}: coordinate {name} turns about {np.round(axis, 3).tolist()}, {angle:.0f} deg from "
+                    f"the {JOINTS[key][0]}'s nearest axis {np.round(caxis, 3).tolist()} ({cname}); "
+                    f"expected within {MAX_AXIS_ANGLE_DEG:.0f} deg")
+        sign = 1.0 if dot > 0 else -1.0
+        lo, hi = coords[name]["range"]
+        ranges[cname] = sorted([sign * lo, sign * hi]) if sign < 0 else [lo, hi]
+        rotation_axes.append({"coordinate": cname, "axis": [float(sign * v) + 0.0 for v in axis]})
+        coordinate_map[name] = [cname, sign]
+        if name != cname or sign < 0:
+            notes.append(f"coordinate {name} is {cname}" + (" with its sign flipped" if sign < 0 else ""))
+    return ranges, rotation_axes
+
+
+def _match_translations(rd, what, trans) -> list[tuple[str, float, str]]:
+    """The pelvis's translations: (model coordinate, signed slope along the canonical axis, canonical name)."""
+    out = []
+    for name, axis, kind, _, slope in trans:
+        if kind != "linear":
+            continue
+        k = int(np.argmax(np.abs(axis)))
+        if abs(float(axis[k])) < math.cos(math.radians(1.0)):
+            rd.fail(f"{what}: translation of {name} along {axis.tolist()}; expected along x, y or z")
+        out.append((name, slope * float(np.sign(axis[k])), PELVIS_TRANSLATIONS[k][0]))
+    if sorted(c for _, _, c in out) != sorted(n for n, _ in PELVIS_TRANSLATIONS):
+        rd.fail(f"{what}: expected three pelvis translations along x, y and z")
+    return out
+
+
+def _frozen_note(jname: str, frozen, coords) -> str:
+    """The pin approximation of a coordinate-driven translation and its error over walking."""
+    name = frozen[0][0]
+    q0 = coords[name]["default"]
+    lo, hi = coords[name]["range"]
+    grid = np.linspace(max(lo, WALKING_KNEE_RAD[0]), min(hi, WALKING_KNEE_RAD[1]), 151)
+    moved = max(float(np.linalg.norm(sum(axis * (f(q) - f(q0)) for _, axis, f in frozen))) for q in grid)
+    return (f"joint {jname}: its translation (a spline of {name}) is frozen at {name} = {math.degrees(q0):.0f} deg, "
+            f"a pin joint; over {math.degrees(grid[0]):.0f}..{math.degrees(grid[-1]):.0f} deg the model's joint "
+            f"centre moves by up to {1000 * moved:.1f} mm")
+
+
+def _leg_length(bodies: dict) -> float:
+    return float(sum(np.linalg.norm(bodies[b]["location_in_parent"]) for b in ("tibia_r", "talus_r")))
+
+
+def _borrow_arms(rd: _Reader, bodies: dict, template: dict, total: float, notes: list[str]) -> None:
+    """Arms for a model without them: the template's, scaled to leg length and body mass; their
+    mass and first moment taken from the torso, so the total mass and the upper body's centre of
+    mass stay the model's."""
+    tb = template["bodies"]
+    s_len = _leg_length(bodies) / _leg_length(tb)
+    s_mass = total / float(template["total_mass_kg"])
+    torso = bodies["torso"]
+    m_arm, moment = 0.0, np.zeros(3)
+    for side in "rl":
+        origin = np.zeros(3)
+        for b in ("humerus", "ulna", "radius", "hand"):
+            t = tb[f"{b}_{side}"]
+            body = json.loads(json.dumps(t))
+            body["mass"] = t["mass"] * s_mass
+            body["mass_center"] = [v * s_len for v in t["mass_center"]]
+            body["inertia_xx_yy_zz"] = [v * s_mass * s_len ** 2 for v in t["inertia_xx_yy_zz"]]
+            body["location_in_parent"] = [v * s_len for v in t["location_in_parent"]]
+            bodies[f"{b}_{side}"] = body
+            origin = origin + np.array(body["location_in_parent"])
+            m_arm += body["mass"]
+            moment += body["mass"] * (origin + np.array(body["mass_center"]))
+    m_t = torso["mass"]
+    if m_arm >= 0.5 * m_t:
+        rd.fail(f"body torso: {m_t:.1f} kg, too light to give borrowed arms of {m_arm:.1f} kg their mass")
+    com = (m_t * np.array(torso["mass_center"]) - moment) / (m_t - m_arm)
+    torso["inertia_xx_yy_zz"] = [v * (m_t - m_arm) / m_t for v in torso["inertia_xx_yy_zz"]]
+    torso["mass"] = m_t - m_arm
+    torso["mass_center"] = [float(v) for v in com]
+    notes.append(f"the model has no arms: subject1's arms scaled by {s_len:.3f} in length and {s_mass:.3f} in mass "
+                 f"({m_arm:.2f} kg in all), taken from the torso (now {torso['mass']:.2f} kg, its centre of mass "
+                 "moved so the upper body's stays the model's; inertia scaled by mass)")
+
+
+def _add_missing_coordinates(bodies: dict, notes: list[str]) -> None:
+    """Every actuated coordinate of the skeleton a hinge: one the model lacks turns about the
+    canonical axis (a welded lumbar joint, say)."""
+    for body_name, body in bodies.items():
+        key = (_base(body["parent"]), _base(body_name))
+        have = {a["coordinate"] for a in body["rotation_axes"]}
+        for cname, caxis in canonical(key, _side(body_name)):
+            if cname in C.ACTUATED and cname not in have:
+                body["rotation_axes"].append({"coordinate": cname, "axis": [float(v) for v in caxis]})
+                body["coordinates"][cname] = list(DEFAULT_RANGE_RAD)
+                notes.append(f"coordinate {cname} not in the model: it turns about the canonical axis, "
+                             "range +-90 deg")
+
+
+def _contacts(bodies: dict, template: dict, notes: list[str]) -> dict:
+    """The template's contact spheres scaled by the foot's length (calcn origin to toes joint)."""
+    ratio = float(np.linalg.norm(bodies["toes_r"]["location_in_parent"])
+                  / np.linalg.norm(template["bodies"]["toes_r"]["location_in_parent"]))
+    contacts = dict(template["contacts"])
+    if abs(ratio - 1.0) < 1e-9:
+        return contacts
+    for k, v in contacts.items():
+        if isinstance(v, float):
+            contacts[k] = round(v * ratio, 6)
+    contacts["note"] = ("contact sphere centres in the calcn / toes frames (m): subject1's calibrated ones scaled "
+                        f"by the foot length ratio {ratio:.4f}")
+    notes.append(f"contact spheres: subject1's scaled by the foot length ratio {ratio:.3f}; heights not "
+                 "calibrated on this subject's cycles")
+    return contacts
+
+
+def coordinate_map(figures: dict) -> dict[str, tuple[str, float]]:
+    """The model's coordinate names -> (skeleton coordinate, sign), for reading files written for it."""
+    return {k: (v[0], float(v[1])) for k, v in figures.get("coordinate_map", {}).items()}
+
+
+# -- the MuJoCo model ----------------------------------------------------------------------------
+
+_BUILD_LOCK = threading.Lock()
+
+
+def mjcf(figures: dict, cfg=None) -> str:
+    """MJCF text of the skeleton with these figures (``skeleton.build_mjcf``'s layout)."""
+    from gaitpredict.model import skeleton
+
+    cfg = cfg or skeleton.ModelConfig()
+    if "figures" in inspect.signature(skeleton.build_mjcf).parameters:
+        text = skeleton.build_mjcf(cfg, figures=figures)
+    else:
+        # Until build_mjcf takes the figures (``build_mjcf(cfg, *, contacts=None, figures=None)``),
+        # it reads them through the module's figures(): hand it these for the one call.
+        with _BUILD_LOCK:
+            original = skeleton.figures
+            skeleton.figures = lambda: json.loads(json.dumps(figures))
+            try:
+                text = skeleton.build_mjcf(cfg)
+            finally:
+                skeleton.figures = original
+    name = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in figures.get("model_name", "subject"))
+    return text.replace('model="gaitpredict_subject1"', f'model="gaitpredict_{name}"', 1)
+
+
+def build(path: str | Path, out_dir: str | Path) -> dict:
+    """Read an OpenSim model and write ``figures.json`` and ``model.xml`` (MJCF) into ``out_dir``.
+
+    Returns a summary: paths, total mass (kg) of the .osim and of the compiled MuJoCo model,
+    degrees of freedom and the notes.
+    """
+    import mujoco
+
+    figures = read_figures(path)
+    text = mjcf(figures)
+    try:
+        model = mujoco.MjModel.from_xml_string(text)
+    except ValueError as exc:
+        raise DataFormatError(path, f"the skeleton written from this model does not compile ({exc})") from None
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig_path, xml_path = out / "figures.json", out / "model.xml"
+    fig_path.write_text(json.dumps(figures, indent=1) + "\n")
+    xml_path.write_text(text + "\n")
+    return {"figures": str(fig_path), "mjcf": str(xml_path), "model": figures["model_name"],
+            "total_mass_kg": figures["total_mass_kg"], "mujoco_mass_kg": float(model.body_mass.sum()),
+            "nq": int(model.nq), "nv": int(model.nv), "nu": int(model.nu), "notes": figures["notes"]}
