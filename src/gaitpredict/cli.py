@@ -58,6 +58,8 @@ def _load_cycles(name: str):
     from gaitpredict.data import preprocess, readers, registry
 
     if name in registry.DATASETS:
+        if name == "opensim-gait2392":
+            return preprocess.cycles_from_clip(readers.read_storage(registry.path(name, "subject01_walk1_ik.mot")))
         if name != "falisse2019":
             raise GaitError(f"no cycle loader for dataset {name}")
         return preprocess.falisse_cycles()

@@ -68,7 +68,9 @@ def test_import_and_list(falisse_cache, tmp_path, monkeypatch, capsys):
     assert main(["data", "import", "falisse2019", str(falisse_cache / "falisse2019")]) == 0
     assert all(registry.is_cached("falisse2019", f.name) for f in registry.dataset("falisse2019").files)
     assert main(["data", "list"]) == 0
-    assert "not cached" not in capsys.readouterr().out
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "/falisse2019/" in ln]
+    assert len(lines) == len(registry.dataset("falisse2019").files)
+    assert not any("not cached" in ln for ln in lines)
 
 
 def test_import_rejects_wrong_file(tmp_path):
@@ -78,3 +80,60 @@ def test_import_rejects_wrong_file(tmp_path):
         (src / f.name).write_text("not the data")
     with pytest.raises(GaitError, match="sha256 mismatch"):
         registry.import_local("falisse2019", src, root=tmp_path / "cache")
+
+
+@pytest.fixture()
+def opensim_cache():
+    import os
+    from pathlib import Path
+
+    from tests.conftest import SHARED_DATA
+
+    root = Path(os.environ["GAITPREDICT_DATA"]) if os.environ.get("GAITPREDICT_DATA") else SHARED_DATA
+    ds = registry.dataset("opensim-gait2392")
+    if not all(registry.is_cached(ds.name, f.name, root=root) for f in ds.files):
+        pytest.skip(f"opensim-gait2392 not in the cache {root} (run: gaitpredict data fetch opensim-gait2392)")
+    return root
+
+
+def _serve(root):
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, directory=str(root), **kw)
+
+        def log_message(self, *a):
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    return httpd, f"http://127.0.0.1:{httpd.server_address[1]}/"
+
+
+def test_opensim_gait2392_fetched_from_its_source_layout(opensim_cache, tmp_path):
+    # the server holds the files where opensim-models has them (copied from the cache into tmp only)
+    ds = registry.dataset("opensim-gait2392")
+    www = tmp_path / "www"
+    for f in ds.files:
+        dest = www / f.source_path
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_bytes((opensim_cache / ds.name / f.name).read_bytes())
+    httpd, url = _serve(www)
+    try:
+        paths = registry.fetch(ds.name, root=tmp_path / "cache", base_url=url, progress=False)
+        assert [p.name for p in paths] == [f.name for f in ds.files]
+        assert all(registry.is_cached(ds.name, f.name, root=tmp_path / "cache") for f in ds.files)
+        # a file changed at the source is refused and not kept
+        (www / ds.files[1].source_path).write_text("edited")
+        with pytest.raises(GaitError, match="sha256 mismatch"):
+            registry.fetch(ds.name, ds.files[1].name, root=tmp_path / "other", base_url=url, progress=False)
+        assert not (tmp_path / "other" / ds.name / ds.files[1].name).exists()
+    finally:
+        httpd.shutdown()
+
+
+def test_opensim_gait2392_import_and_show(opensim_cache, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("GAITPREDICT_DATA", str(tmp_path))
+    assert main(["data", "import", "opensim-gait2392", str(opensim_cache / "opensim-gait2392")]) == 0
+    assert main(["data", "show", "opensim-gait2392"]) == 0
+    out = capsys.readouterr().out
+    assert "subject01_walk1_ik-1" in out

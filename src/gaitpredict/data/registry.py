@@ -48,6 +48,7 @@ class Dataset:
 
 
 FALISSE_COMMIT = "5fa3929fa9ba29d5c057c16b18671a017d8f15c1"
+OPENSIM_MODELS_COMMIT = "20a888b9655e73fb84963d6e03eee3752cf6074b"
 
 DATASETS: dict[str, Dataset] = {
     "falisse2019": Dataset(
@@ -62,15 +63,32 @@ DATASETS: dict[str, Dataset] = {
                      "14e19e82f57cda414ba8f2deff31fa4bcde00737f12612de06f64af9582cdc20"),
             DataFile("subject1.osim", "OpenSimModel/subject1/subject1.osim",
                      "3b223f733293fc16f5c20cf7e74091d78ec61f3d451c91655498c71d5118e6e9"),
-            DataFile("subject1_model_figures.json", "",
-                     "d50cb7fa64a3ba8e5d733bcebf7941a17e2e2969eec657dbae8cd490fc349bae",
-                     downloadable=False),
         ),
         licence="MIT (copyright 2019 antoinefalisse); OpenSim model credits gait2392 (Delp et al. 1990; "
         "Anderson & Pandy), CC BY 3.0",
         citation="Falisse A. et al. (2019), Rapid predictive simulations with complex musculoskeletal "
         "models suggest that diverse healthy and pathological human gaits can emerge from similar "
         "control strategies, J. R. Soc. Interface 16:20190402.",
+    ),
+    # A second subject as a user brings one: a scaled gait2392 model, one walking trial's IK and GRF.
+    "opensim-gait2392": Dataset(
+        name="opensim-gait2392",
+        base_url=f"https://raw.githubusercontent.com/opensim-org/opensim-models/{OPENSIM_MODELS_COMMIT}/",
+        files=(
+            DataFile("subject01_simbody.osim", "Pipelines/Gait2392_Simbody/OutputReference/subject01_simbody.osim",
+                     "ef730504071b83893617909c1096a880adc595ebaf072ce0ca3479ccfae009d8"),
+            DataFile("subject01_walk1_ik.mot", "Pipelines/Gait2392_Simbody/subject01_walk1_ik.mot",
+                     "1b58484bbee8307698dda2ac68c8ceaf50761d051dec12119188f4c358e2f42b"),
+            DataFile("subject01_walk1_grf.mot", "Pipelines/Gait2392_Simbody/subject01_walk1_grf.mot",
+                     "c3b5b46c64e958832f402687c328ca0f6fe132ebd8ccdf613600c5422d4a2a81"),
+            DataFile("subject01_walk1_grf.xml", "Pipelines/Gait2392_Simbody/subject01_walk1_grf.xml",
+                     "5de34ed574eac4bcca75cd8a675291a42cc194bfb331ce52bcf3e4a1ede9e205"),
+        ),
+        licence="CC BY 3.0 (model credits: Delp et al. 1990; Thelen, Seth, Anderson, Delp; Anderson & Pandy "
+        "1999, 2001)",
+        citation="OpenSim's gait tutorial subject01 (opensim-org/opensim-models, Pipelines/Gait2392_Simbody); "
+        "Delp S.L. et al. (1990), An interactive graphics-based model of the lower extremity to study "
+        "orthopaedic surgical procedures, IEEE Trans. Biomed. Eng. 37:757-767.",
     ),
 }
 
