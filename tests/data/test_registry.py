@@ -68,7 +68,7 @@ def test_import_and_list(falisse_cache, tmp_path, monkeypatch, capsys):
     assert main(["data", "import", "falisse2019", str(falisse_cache / "falisse2019")]) == 0
     assert all(registry.is_cached("falisse2019", f.name) for f in registry.dataset("falisse2019").files)
     assert main(["data", "list"]) == 0
-    lines = [ln for ln in capsys.readouterr().out.splitlines() if "/falisse2019/" in ln]
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "/falisse2019/" in ln and "cached" in ln]
     assert len(lines) == len(registry.dataset("falisse2019").files)
     assert not any("not cached" in ln for ln in lines)
 
