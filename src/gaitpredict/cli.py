@@ -53,8 +53,9 @@ def cmd_data_import(args) -> int:
     return 0
 
 
-def _load_cycles(name: str):
-    """Gait cycles of a registered dataset name, or of a data file (.mot/.sto/.csv/.mat)."""
+def _load_cycles(name: str, *, model: str | None = None):
+    """Gait cycles of a registered dataset name, or of a data file (.mot/.sto/.csv/.mat); ``model``:
+    the .osim the file was written for (its own coordinate names are mapped through it)."""
     from gaitpredict.data import preprocess, readers, registry
 
     if name in registry.DATASETS:
@@ -63,8 +64,13 @@ def _load_cycles(name: str):
         if name != "falisse2019":
             raise GaitError(f"no cycle loader for dataset {name}")
         return preprocess.falisse_cycles()
+    cmap = None
+    if model:
+        from gaitpredict.model import osim
+
+        cmap = osim.coordinate_map(osim.read_figures(model))
     cycles = []
-    for clip in readers.read_any(Path(name)):
+    for clip in readers.read_any(Path(name), coordinate_map=cmap):
         cycles.extend(preprocess.cycles_from_clip(clip))
     return cycles
 
@@ -72,7 +78,7 @@ def _load_cycles(name: str):
 def cmd_data_show(args) -> int:
     from gaitpredict import coordinates as C
 
-    cycles = _load_cycles(args.name)
+    cycles = _load_cycles(args.name, model=args.model)
     if args.trial is not None:
         if not 1 <= args.trial <= len(cycles):
             raise GaitError(f"--trial {args.trial}: expected 1..{len(cycles)}")
@@ -141,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name", help="dataset name (falisse2019) or a .mot/.sto/.csv/.mat file")
     s.add_argument("--trial", type=int, default=None, help="1-based cycle number")
     s.add_argument("--plot", default=None, help="write a PNG of all cycles per coordinate (deg)")
+    s.add_argument("--model", default=None, metavar="MODEL.osim",
+                   help="the OpenSim model the file was written for: its coordinate names and signs")
     s.set_defaults(func=cmd_data_show)
 
     _add_stage_commands(sub)

@@ -238,3 +238,19 @@ def test_fmm_spline_matches_a_cubic():
     for q in (-1.7, -0.3, 0.0, 0.5, 1.9):
         assert f(q) == pytest.approx(q ** 3 - 2 * q, abs=1e-12)
     assert math.isclose(f(0.1), 0.1 ** 3 - 0.2)
+
+
+def test_cli_data_show_maps_a_file_through_its_model(tmp_path, capsys):
+    from tests.data.test_readers_variants import walk_deg, write_mot
+
+    fig = osim.read_figures(write_osim(tmp_path / "mine.osim"))
+    own = [k for k in fig["coordinate_map"]]
+    canon = [fig["coordinate_map"][k][0] for k in own]
+    t = np.arange(0, 3.4, 0.01)
+    v = walk_deg(t, canon) * np.array([fig["coordinate_map"][k][1] for k in own])
+    mot = write_mot(tmp_path / "mine_ik.mot", own, t, v)
+    assert main(["data", "show", str(mot)]) == 2  # its names are not gait2392's
+    assert "unknown coordinate" in capsys.readouterr().err
+    assert main(["data", "show", str(mot), "--model", str(tmp_path / "mine.osim")]) == 0
+    out = capsys.readouterr().out
+    assert "mine_ik-1" in out and "55.0" in out  # peak knee flexion of the synthetic walk, in gait2392's sign
