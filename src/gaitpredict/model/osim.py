@@ -392,19 +392,23 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
         frozen = [(name, axis, f) for name, axis, kind, f, _ in trans if kind == "spline"]
         if len({f[0] for f in frozen}) > 1:
             rd.fail(f"{what}: translations driven by several coordinates are not supported")
-        if frozen:
-            notes.append(_frozen_note(jname, frozen, coords))
         body["location_in_parent"] = [float(v) for v in location]
         # rotations: matched to the canonical axes, named after them, signed by them
         axes = [(name, R @ axis * slope) for name, axis, kind, f, slope in rot if kind == "linear"]
         bad = [name for name, axis, kind, f, slope in rot if kind == "spline"]
         if bad:
             rd.fail(f"{what}: a rotation that is a spline of {bad[0]} (a coupled rotation) is not supported")
-        for name, _, kind, _, slope in rot:
+        for name, _, kind, f, slope in rot:
             if kind == "linear" and abs(abs(slope) - 1.0) > 1e-9:
                 rd.fail(f"{what}: coordinate {name} turns at {slope:g} times its value; expected 1 or -1")
+            if kind == "constant" and f(0.0) != 0.0:
+                rd.fail(f"{what}: a constant rotation of {f(0.0):g} rad is not supported; expected 0 "
+                        "(orient the joint with its frames instead)")
         body["coordinates"], body["rotation_axes"] = _match_axes(rd, what, key, side, axes, coords, coordinate_map,
                                                                  notes)
+        if frozen:
+            notes.append(_frozen_note(jname, frozen, coords, coordinate_map[frozen[0][0]][1]
+                                      if frozen[0][0] in coordinate_map else 1.0))
         if key == ("ground", "pelvis"):
             for name, slope, cname in _match_translations(rd, what, trans):
                 lo, hi = coords[name]["range"]
@@ -498,12 +502,14 @@ def _match_translations(rd, what, trans) -> list[tuple[str, float, str]]:
     return out
 
 
-def _frozen_note(jname: str, frozen, coords) -> str:
-    """The pin approximation of a coordinate-driven translation and its error over walking."""
+def _frozen_note(jname: str, frozen, coords, sign: float) -> str:
+    """The pin approximation of a coordinate-driven translation and its error over walking
+    (``sign``: the coordinate's against gait2392's, whose knee is negative in flexion)."""
     name = frozen[0][0]
     q0 = coords[name]["default"]
     lo, hi = coords[name]["range"]
-    grid = np.linspace(max(lo, WALKING_KNEE_RAD[0]), min(hi, WALKING_KNEE_RAD[1]), 151)
+    walk = sorted(sign * v for v in WALKING_KNEE_RAD)
+    grid = np.linspace(max(lo, walk[0]), min(hi, walk[1]), 151)
     moved = max(float(np.linalg.norm(sum(axis * (f(q) - f(q0)) for _, axis, f in frozen))) for q in grid)
     return (f"joint {jname}: its translation (a spline of {name}) is frozen at {name} = {math.degrees(q0):.0f} deg, "
             f"a pin joint; over {math.degrees(grid[0]):.0f}..{math.degrees(grid[-1]):.0f} deg the model's joint "
