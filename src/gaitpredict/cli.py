@@ -53,16 +53,24 @@ def cmd_data_import(args) -> int:
     return 0
 
 
-def _load_cycles(name: str):
-    """Gait cycles of a registered dataset name, or of a data file (.mot/.sto/.csv/.mat)."""
+def _load_cycles(name: str, *, model: str | None = None):
+    """Gait cycles of a registered dataset name, or of a data file (.mot/.sto/.csv/.mat); ``model``:
+    the .osim the file was written for (its own coordinate names are mapped through it)."""
     from gaitpredict.data import preprocess, readers, registry
 
     if name in registry.DATASETS:
+        if name == "opensim-gait2392":
+            return preprocess.cycles_from_clip(readers.read_storage(registry.path(name, "subject01_walk1_ik.mot")))
         if name != "falisse2019":
             raise GaitError(f"no cycle loader for dataset {name}")
         return preprocess.falisse_cycles()
+    cmap = None
+    if model:
+        from gaitpredict.model import osim
+
+        cmap = osim.coordinate_map(osim.read_figures(model))
     cycles = []
-    for clip in readers.read_any(Path(name)):
+    for clip in readers.read_any(Path(name), coordinate_map=cmap):
         cycles.extend(preprocess.cycles_from_clip(clip))
     return cycles
 
@@ -70,7 +78,7 @@ def _load_cycles(name: str):
 def cmd_data_show(args) -> int:
     from gaitpredict import coordinates as C
 
-    cycles = _load_cycles(args.name)
+    cycles = _load_cycles(args.name, model=args.model)
     if args.trial is not None:
         if not 1 <= args.trial <= len(cycles):
             raise GaitError(f"--trial {args.trial}: expected 1..{len(cycles)}")
@@ -82,11 +90,40 @@ def cmd_data_show(args) -> int:
              "max_closure_gap_deg": f"{np.degrees(np.abs(c.closure_mismatch[angles])).max():.2f}"}
             for c in cycles]
     _print_table(rows)
+    if Path(args.name).suffix:  # a file: say what the reader dropped, flipped, filled or forgave
+        notes = list(dict.fromkeys(n for c in cycles for n in c.info.notes))
+        for note in notes:
+            print(f"note: {note}")
     if args.plot:
         from gaitpredict.report.plots import plot_cycles
 
         print(f"plot: {plot_cycles(cycles, args.plot, title=f'{args.name}: {len(cycles)} gait cycles')}")
     return 0
+
+
+# -- model ------------------------------------------------------------------------------------
+
+def cmd_model_build(args) -> int:
+    from gaitpredict.model import osim
+
+    out = Path(args.out) if args.out else Path(Path(args.model).stem)
+    summary = osim.build(args.model, out)
+    print(f"model {summary['model']}: {summary['total_mass_kg']:.2f} kg in the .osim, "
+          f"{summary['mujoco_mass_kg']:.2f} kg in MuJoCo, {summary['nv']} DOF, {summary['nu']} servos")
+    for note in summary["notes"]:
+        print(f"note: {note}")
+    print(f"figures: {summary['figures']}")
+    print(f"mjcf: {summary['mjcf']}")
+    return 0
+
+
+def _add_model_commands(sub) -> None:
+    m = sub.add_parser("model", help="the subject's skeleton: build it from an OpenSim model").add_subparsers(
+        dest="model_cmd", required=True)
+    b = m.add_parser("build", help="read an OpenSim model (.osim) into segment figures and a MuJoCo model")
+    b.add_argument("model", help="OpenSim model file (.osim), gait2392 family")
+    b.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the model file's stem)")
+    b.set_defaults(func=cmd_model_build)
 
 
 # -- parser -----------------------------------------------------------------------------------
@@ -110,9 +147,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name", help="dataset name (falisse2019) or a .mot/.sto/.csv/.mat file")
     s.add_argument("--trial", type=int, default=None, help="1-based cycle number")
     s.add_argument("--plot", default=None, help="write a PNG of all cycles per coordinate (deg)")
+    s.add_argument("--model", default=None, metavar="MODEL.osim",
+                   help="the OpenSim model the file was written for: its coordinate names and signs")
     s.set_defaults(func=cmd_data_show)
 
     _add_stage_commands(sub)
+    _add_model_commands(sub)
     return p
 
 
