@@ -45,7 +45,7 @@ def assert_same(a, b, path="figures"):
 
 def test_subject1_figures_regenerated_equal_committed():
     fig = osim.read_figures(_cache_file("falisse2019", "subject1.osim"))
-    committed = skeleton.figures()
+    committed = skeleton.subject_figures()
     assert_same(fig["bodies"], committed["bodies"])
     assert_same(fig["contacts"], committed["contacts"])
     assert fig["total_mass_kg"] == pytest.approx(committed["total_mass_kg"], rel=1e-12)

@@ -58,7 +58,7 @@ def mid_stance_heights(cycles: list[GaitCycle], contacts: dict, cfg=skeleton.Mod
 
 def calibrate_contacts(cycles: list[GaitCycle], cfg=skeleton.ModelConfig(), iterations: int = 3) -> dict:
     """Contact sphere positions with heights fitted to the cycles (see module docstring)."""
-    contacts = dict(skeleton.figures()["contacts"])
+    contacts = dict(skeleton.subject_figures()["contacts"])
     target = cfg.foot_sphere_radius_m - PENETRATION_M
     for _ in range(iterations):
         lows = mid_stance_heights(cycles, contacts, cfg)
@@ -73,7 +73,7 @@ def calibrate_forefoot(library, cfg=skeleton.ModelConfig()) -> dict:
     its lowest centre over all cycles and both feet is one radius less the penetration above the floor."""
     from gaitpredict.sim import reference
 
-    contacts = dict(skeleton.figures()["contacts"])
+    contacts = dict(skeleton.subject_figures()["contacts"])
     contacts.update(fore_x=FOREFOOT_X, fore_z=FOREFOOT_Z, fore_y_lat=0.0, fore_y_med=0.0)
     model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg, contacts=contacts))
     data = mujoco.MjData(model)
@@ -94,7 +94,7 @@ def calibrate_forefoot(library, cfg=skeleton.ModelConfig()) -> dict:
 
 
 def write_contacts(contacts: dict) -> None:
-    fig = skeleton.figures()
+    fig = skeleton.subject_figures()
     fig["contacts"] = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in contacts.items()}
     skeleton.FIGURES.write_text(json.dumps(fig, indent=1))
 

@@ -28,11 +28,9 @@ Approximations, each written in the figures' ``notes``:
 from __future__ import annotations
 
 import hashlib
-import inspect
 import itertools
 import json
 import math
-import threading
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -345,7 +343,7 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
     if template is None:
         from gaitpredict.model import skeleton
 
-        template = skeleton.figures()
+        template = skeleton.subject_figures()
     notes: list[str] = []
     coordinate_map: dict[str, list] = {}
     bodies: dict[str, dict] = {}
@@ -592,28 +590,13 @@ def coordinate_map(figures: dict) -> dict[str, tuple[str, float]]:
 
 # -- the MuJoCo model ----------------------------------------------------------------------------
 
-_BUILD_LOCK = threading.Lock()
 
 
 def mjcf(figures: dict, cfg=None) -> str:
     """MJCF text of the skeleton with these figures (``skeleton.build_mjcf``'s layout)."""
     from gaitpredict.model import skeleton
 
-    cfg = cfg or skeleton.ModelConfig()
-    if "figures" in inspect.signature(skeleton.build_mjcf).parameters:
-        text = skeleton.build_mjcf(cfg, figures=figures)
-    else:
-        # Until build_mjcf takes the figures (``build_mjcf(cfg, *, contacts=None, figures=None)``),
-        # it reads them through the module's figures(): hand it these for the one call.
-        with _BUILD_LOCK:
-            original = skeleton.figures
-            skeleton.figures = lambda: json.loads(json.dumps(figures))
-            try:
-                text = skeleton.build_mjcf(cfg)
-            finally:
-                skeleton.figures = original
-    name = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in figures.get("model_name", "subject"))
-    return text.replace('model="gaitpredict_subject1"', f'model="gaitpredict_{name}"', 1)
+    return skeleton.build_mjcf(cfg or skeleton.ModelConfig(), figures=figures)
 
 
 def build(path: str | Path, out_dir: str | Path) -> dict:

@@ -85,7 +85,8 @@ class ModelConfig:
         return self.damping_factor * float(np.sqrt(self.kp(group)))
 
 
-def figures() -> dict:
+def subject_figures() -> dict:
+    """The built-in subject's segment figures (``subject1.json``)."""
     return json.loads(FIGURES.read_text())
 
 
@@ -103,9 +104,9 @@ def _capsule(name, a, b, r, bits, aff) -> str:
             f'contype="{bits}" conaffinity="{aff}" material="body"/>')
 
 
-def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None) -> str:
-    """MJCF text of the skeleton."""
-    fig = figures()
+def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None, figures: dict | None = None) -> str:
+    """MJCF text of the skeleton of ``figures`` (default: the built-in subject's, ``subject1.json``)."""
+    fig = figures if figures is not None else subject_figures()
     B = fig["bodies"]
     contacts = contacts or fig["contacts"]
     r_foot = cfg.foot_sphere_radius_m
@@ -216,7 +217,8 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
     for side in "rl":
         sensors.append(f'<contact name="grf_point_{side}" subtree1="calcn_{side}" geom2="floor" data="torque pos" '
                        'reduce="netforce"/>')
-    out.append(f"""<mujoco model="gaitpredict_subject1">
+    name = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in fig.get("model_name", "subject1"))
+    out.append(f"""<mujoco model="gaitpredict_{name}">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{cfg.timestep_s}" gravity="0 -9.81 0" integrator="implicitfast" cone="pyramidal"/>
   <size memory="8M"/>
