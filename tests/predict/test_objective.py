@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 
 def test_search_starts_from_the_braced_reference():
@@ -11,3 +12,13 @@ def test_search_starts_from_the_braced_reference():
     knee = curves.evaluate(np.linspace(0, 1, 400))[0][:, curves.coordinate_names.index("knee_angle_r")]
     assert np.degrees(-knee.min()) <= 20.0 + 1e-9
     assert not start_vector(ScenarioConfig(sim=SimConfig(knee_brace_deg=None))).any()
+
+
+def test_flight_and_grf_peak_terms_score_only_beyond_their_limits():
+    from gaitpredict.predict.objective import flight, grf_peak
+    from tests.sim.test_realism import synthetic_walk
+
+    walking, hopping = synthetic_walk(stance=0.6), synthetic_walk(stance=0.4, peak_bw=2.5)
+    assert flight(walking) == 0.0 and grf_peak(walking) == 0.0
+    assert flight(hopping) == pytest.approx(20.0 - 0.5, abs=0.5)  # 20 % of every cycle in the air
+    assert grf_peak(hopping) == pytest.approx(2.5 - 1.6, abs=0.1)
