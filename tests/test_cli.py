@@ -12,6 +12,17 @@ def test_simulate_json(capsys):
     assert out["cycle"] == "C0-2" and out["failure"] in ("fall", "leg_collision")
 
 
+def test_simulate_out_writes_opensim_files_and_realism(tmp_path, capsys):
+    assert main(["simulate", "--policy", "shipped", "--cycles", "4", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cycles_completed"] == 4 and isinstance(out["human_like"], bool)
+    assert out["realism_worst"]["flight_pct"] <= 0.5  # the shipped policy walks without a flight phase
+    for f in ("simulation.mot", "simulation_grf.mot", "simulation_grf.xml", "rollout.npz", "realism.json"):
+        assert (tmp_path / f).is_file(), f
+    realism = json.loads((tmp_path / "realism.json").read_text())
+    assert len(realism["cycles"]) == 2  # cycles 3-4: the first two are the start's transient
+
+
 def test_simulate_video(tmp_path, capsys):
     assert main(["simulate", "--cycle", "1", "--cycles", "1", "--video", str(tmp_path / "v.mp4")]) == 0
     assert (tmp_path / "v.mp4").stat().st_size > 1000
