@@ -1,13 +1,170 @@
-"""Command-line edits of the frozen dataclass configs: ``--set section.field=value``."""
+"""The frozen dataclass configs: validation of every field, ``--set section.field=value`` edits,
+and their JSON form.
+
+Validation is declared where each config is: ``@checked(field=rule, ...)`` above the dataclass.
+Every field is checked against its annotation (a float must be a finite number, an int an
+integer, a str a string, ...), and a rule adds the range, sign or choices. It runs whenever a
+config is built (its constructor, ``dataclasses.replace``, ``override``, ``from_dict``), so no
+config with a bad field exists; the error is one line naming the class, the field, what was
+expected and what was found.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import json
+import math
+import numbers
+import types
 import typing
+from collections.abc import Callable
 
 from gaitpredict.errors import ConfigError
+
+# -- validation ---------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """A check of a field's value (of each element, for a tuple of numbers; ``whole``: of the
+    tuple itself): ``ok(value)`` holds, else ``expected`` is what the error says was expected."""
+
+    expected: str
+    ok: Callable[[typing.Any], bool]
+    whole: bool = False
+
+
+def at_least(lo: float) -> Rule:
+    return Rule(f"at least {lo}", lambda v: v >= lo)
+
+
+def above(lo: float) -> Rule:
+    return Rule(f"more than {lo}", lambda v: v > lo)
+
+
+def between(lo: float, hi: float, *, low_open: bool = False, high_open: bool = False) -> Rule:
+    """lo <= v <= hi, with either end open."""
+    text = f"{'(' if low_open else '['}{lo}, {hi}{')' if high_open else ']'}"
+    return Rule(f"a value in {text}", lambda v: (v > lo if low_open else v >= lo) and (v < hi if high_open else v <= hi))
+
+
+def one_of(*choices) -> Rule:
+    return Rule(f"one of {', '.join(map(str, choices))}", lambda v: v in choices)
+
+
+def zero_or(rule: Rule) -> Rule:
+    return Rule(f"0 or {rule.expected}", lambda v: v == 0 or rule.ok(v), rule.whole)
+
+
+def ordered_pair(rule: Rule | None = None) -> Rule:
+    """A (low, high) pair with low <= high (each element also satisfying ``rule``)."""
+    inner = f" each {rule.expected}" if rule else ""
+    return Rule(f"(low, high) with low <= high{inner}",
+                lambda v: len(v) == 2 and v[0] <= v[1] and (rule is None or all(rule.ok(x) for x in v)), whole=True)
+
+
+NON_EMPTY = Rule("at least one value", lambda v: len(v) > 0, whole=True)
+POSITIVE = above(0)
+NON_NEGATIVE = at_least(0)
+FRACTION = between(0.0, 1.0)
+
+
+def checked(**rules: Rule | tuple[Rule, ...]):
+    """Class decorator (above ``@dataclass``): validate every field on construction, with
+    ``rules`` by field name on top of the checks that the annotations imply."""
+    def wrap(cls):
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(rules) - names
+        if unknown:
+            raise TypeError(f"{cls.__name__}: rules for unknown fields {sorted(unknown)}")
+        cls.__rules__ = {k: (v,) if isinstance(v, Rule) else tuple(v) for k, v in rules.items()}
+        if hasattr(cls, "__post_init__"):  # the generated __init__ calls it: validate first
+            post = cls.__post_init__
+
+            @functools.wraps(post)
+            def __post_init__(self):
+                validate(self)
+                post(self)
+
+            cls.__post_init__ = __post_init__
+        else:
+            init = cls.__init__
+
+            @functools.wraps(init)
+            def __init__(self, *args, **kwargs):
+                init(self, *args, **kwargs)
+                validate(self)
+
+            cls.__init__ = __init__
+        return cls
+    return wrap
+
+
+@functools.cache
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _type_error(typ, value, where: str) -> str | None:
+    """Why ``value`` does not fit annotation ``typ`` (None: it fits)."""
+    origin = typing.get_origin(typ)
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return f"{where}: expected a number, found {value!r}"
+        if not math.isfinite(value):
+            return f"{where}: expected a finite number, found {value!r}"
+        return None
+    if typ is int:
+        return None if isinstance(value, numbers.Integral) and not isinstance(value, bool) else \
+            f"{where}: expected an integer, found {value!r}"
+    if typ is bool:
+        return None if isinstance(value, bool) else f"{where}: expected true or false, found {value!r}"
+    if typ is str:
+        return None if isinstance(value, str) else f"{where}: expected a string, found {value!r}"
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in typing.get_args(typ):
+            return None
+        errors = [_type_error(a, value, where) for a in typing.get_args(typ) if a is not type(None)]
+        return None if None in errors else errors[0] + (" (or none)" if type(None) in typing.get_args(typ) else "")
+    if origin is tuple:
+        args = typing.get_args(typ)
+        if not isinstance(value, tuple):
+            return f"{where}: expected a tuple, found {value!r}"
+        if len(args) == 2 and args[1] is Ellipsis:
+            args = (args[0],) * len(value)
+        elif len(args) != len(value):
+            return f"{where}: expected {len(args)} values, found {value!r}"
+        for a, v in zip(args, value):
+            err = _type_error(a, v, where)
+            if err:
+                return err
+        return None
+    if dataclasses.is_dataclass(typ):
+        return None if isinstance(value, typ) else f"{where}: expected a {typ.__name__} section, found {value!r}"
+    return None
+
+
+def validate(cfg) -> None:
+    """Raise ConfigError (one line) for the first field of ``cfg`` that breaks its annotation or
+    its rules."""
+    cls = type(cfg)
+    rules = getattr(cls, "__rules__", {})
+    for f in dataclasses.fields(cls):
+        value = getattr(cfg, f.name)
+        where = f"{cls.__name__}.{f.name}"
+        err = _type_error(_hints(cls)[f.name], value, where)
+        if err:
+            raise ConfigError(err)
+        if value is None:
+            continue
+        for rule in rules.get(f.name, ()):
+            items = (value,) if rule.whole or not isinstance(value, tuple) else value
+            if not all(rule.ok(v) for v in items):
+                raise ConfigError(f"{where}: expected {rule.expected}, found {value!r}")
+
+
+# -- editing and JSON ---------------------------------------------------------------------------
 
 
 def _convert(value: str, typ, path: str):
@@ -40,7 +197,11 @@ def override(cfg, assignments: list[str]):
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected field=value")
         key, value = item.split("=", 1)
-        cfg = _set(cfg, key.strip().split("."), value.strip(), key.strip())
+        try:
+            cfg = _set(cfg, key.strip().split("."), value.strip(), key.strip())
+        except ConfigError as exc:
+            msg = str(exc)
+            raise ConfigError(msg if msg.startswith("--set") else f"--set {item}: {msg}") from None
     return cfg
 
 
@@ -79,8 +240,11 @@ def _build(typ, v):
 
 
 def from_dict(cls, data: dict):
-    """Rebuild a (nested) config dataclass from ``to_dict`` output; unknown keys are errors."""
-    hints = typing.get_type_hints(cls)
+    """Rebuild a (nested) config dataclass from ``to_dict`` output; unknown keys are errors, and
+    every field is validated."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{cls.__name__}: expected a mapping of fields, found {data!r}")
+    hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(data) - names
     if unknown:

@@ -25,6 +25,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gaitpredict import coordinates as C
+from gaitpredict.config import POSITIVE, between, checked
 
 FIGURES = Path(__file__).with_name("subject1.json")
 
@@ -53,6 +54,9 @@ def joint_group(coordinate: str) -> str:
             "arm_rot": "arm", "elbow_flex": "elbow"}.get(base, "lumbar" if base.startswith("lumbar") else base)
 
 
+@checked(timestep_s=between(0.0, 0.05, low_open=True), kp_hip=POSITIVE, kp_knee=POSITIVE, kp_ankle=POSITIVE,
+         kp_subtalar=POSITIVE, kp_lumbar=POSITIVE, kp_arm=POSITIVE, kp_elbow=POSITIVE, damping_factor=POSITIVE,
+         friction=POSITIVE, foot_sphere_radius_m=between(0.0, 0.1, low_open=True))
 @dataclass(frozen=True)
 class ModelConfig:
     """Physics settings of the skeleton."""

@@ -23,11 +23,14 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
+from gaitpredict.config import FRACTION, NON_NEGATIVE, POSITIVE, between, checked, ordered_pair
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
 from gaitpredict.sim.simulator import SimConfig, Simulator
 
 
+@checked(episode_s=POSITIVE, stiff_knee_share=FRACTION, stiff_knee_peak_deg=ordered_pair(between(0.0, 120.0, low_open=True)),
+         stiff_knee_margin_deg=ordered_pair(NON_NEGATIVE), stiff_knee_offset_share=FRACTION)
 @dataclass(frozen=True)
 class EnvConfig:
     """Episode settings."""

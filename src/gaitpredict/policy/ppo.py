@@ -13,17 +13,38 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from gaitpredict.config import (
+    NON_EMPTY,
+    NON_NEGATIVE,
+    POSITIVE,
+    Rule,
+    at_least,
+    between,
+    checked,
+    one_of,
+)
 from gaitpredict.policy.env import EnvConfig
 from gaitpredict.policy.mlp import NumpyPolicy
 from gaitpredict.provenance import git_hash
 
+#: A 1-based cycle selection such as "1-8", "3" or "1,4,9-11" (``curveset.select``).
+CLIPS = Rule("a cycle selection such as 1-8 or 1,3,9-11",
+             lambda s: bool(re.fullmatch(r"\s*\d+\s*(-\s*\d+\s*)?(,\s*\d+\s*(-\s*\d+\s*)?)*", s)))
 
+
+@checked(task=one_of("imitation", "toy"), clips=CLIPS, seed=at_least(0), total_steps=at_least(1),
+         n_workers=at_least(1), envs_per_worker=at_least(1), rollout_steps=at_least(1),
+         gamma=between(0.0, 1.0, low_open=True), gae_lambda=between(0.0, 1.0), clip=POSITIVE, learning_rate=POSITIVE,
+         epochs=at_least(1), minibatch=at_least(1), value_coef=NON_NEGATIVE, max_grad_norm=POSITIVE,
+         hidden=(NON_EMPTY, at_least(1)), log_std_init=between(-20.0, 2.0), log_std_final=between(-20.0, 2.0),
+         anneal_steps=NON_NEGATIVE, checkpoint_every_s=NON_NEGATIVE, torch_threads=at_least(1))
 @dataclass(frozen=True)
 class PPOConfig:
     """Every PPO hyperparameter."""

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from gaitpredict.config import NON_NEGATIVE, POSITIVE, checked
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.sim import reference
 from gaitpredict.sim.simulator import heading_yaw
@@ -19,6 +20,8 @@ END_EFFECTORS = ("calcn_r", "calcn_l", "hand_r", "hand_l")
 FEATURE_SAMPLES = 256
 
 
+@checked(w_pose=NON_NEGATIVE, w_vel=NON_NEGATIVE, w_end=NON_NEGATIVE, w_com=NON_NEGATIVE, w_torque=NON_NEGATIVE,
+         scale_pose=POSITIVE, scale_vel=POSITIVE, scale_end=POSITIVE, scale_com=POSITIVE)
 @dataclass(frozen=True)
 class RewardConfig:
     """Weights and scales of the imitation reward (defaults: DeepMimic's)."""

@@ -9,14 +9,18 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict import config as config_util
+from gaitpredict.config import Rule, between, checked, one_of
 from gaitpredict.curves.curveset import CurveSet, default_library
-from gaitpredict.curves.modification import ModificationSpace, knee_clip_offsets, preset
+from gaitpredict.curves.modification import PRESETS, ModificationSpace, knee_clip_offsets, preset
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
 from gaitpredict.sim.simulator import Rollout, SimConfig, Simulator
 
+_NAMED = Rule("a name or a path", lambda s: s.strip() != "")
 
+
+@checked(reference=_NAMED, policy=_NAMED, preset=one_of(*PRESETS), start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True)
 class ScenarioConfig:
     """What is simulated: the reference cycle, the policy, the modification space, the objective.

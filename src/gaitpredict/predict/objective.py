@@ -9,18 +9,22 @@ New terms register in ``TERMS`` without touching the optimiser.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.config import NON_NEGATIVE, Rule, at_least, checked
 from gaitpredict.errors import ConfigError
 from gaitpredict.sim.simulator import Rollout, heading_yaw
 
 
+@checked(name=Rule("a term of objective.TERMS", lambda n: n in TERMS), weight=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Term:
-    """One weighted objective term; ``params`` are the term function's keyword arguments."""
+    """One weighted objective term; ``params`` are the term function's keyword arguments
+    (weight 0: the term is reported, not counted)."""
 
     name: str
     weight: float
@@ -78,6 +82,11 @@ def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 1
 TERMS = {"failure": failure, "knee_peak": knee_peak, "heading": heading, "joint_range": joint_range, "speed": speed}
 
 
+#: Term parameters that count gait cycles: at least one.
+_CYCLE_COUNTS = ("cycles", "last")
+
+
+@checked(cycles=at_least(1))
 @dataclass(frozen=True)
 class ObjectiveConfig:
     """The weighted terms (defaults: the paper's stiff-knee objective)."""
@@ -93,6 +102,12 @@ class ObjectiveConfig:
         for t in self.terms:
             if t.name not in TERMS:
                 raise ConfigError(f"objective: unknown term {t.name!r}; terms: {', '.join(TERMS)}")
+            known = [p for p in inspect.signature(TERMS[t.name]).parameters if p != "r"]
+            for key, value in t.params:
+                if key not in known:
+                    raise ConfigError(f"objective term {t.name}: unknown parameter {key!r}; parameters: {', '.join(known)}")
+                if key in _CYCLE_COUNTS and value < 1:
+                    raise ConfigError(f"objective term {t.name}: {key} expected at least 1, found {value!r}")
 
 
 def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:

@@ -19,6 +19,7 @@ import cma
 import numpy as np
 
 from gaitpredict import config as config_util
+from gaitpredict.config import NON_NEGATIVE, at_least, between, checked, one_of, zero_or
 from gaitpredict.errors import GaitError
 from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
@@ -26,6 +27,10 @@ from gaitpredict.predict.objective import knee_target_deg
 from gaitpredict.provenance import git_hash
 
 
+@checked(seed=at_least(0), sigma0=between(0.0, 1.0, low_open=True), popsize=zero_or(at_least(2)),
+         max_generations=at_least(1), max_minutes=NON_NEGATIVE, restarts=one_of("none", "ipop", "bipop"),
+         max_restarts=NON_NEGATIVE, robust_phases=at_least(1), robust_jitter=between(0.0, 0.5),
+         executor=one_of("serial", "pool", "ray"), workers=NON_NEGATIVE)
 @dataclass(frozen=True)
 class PredictConfig:
     """The prediction search."""
@@ -40,7 +45,8 @@ class PredictConfig:
     #: Wall-clock budget of the search (minutes; 0 = none). The default run stops here, about
     #: 10 minutes on 2 cores; for a bit-reproducible search set max_minutes=0 and max_generations.
     max_minutes: float = 10.0
-    #: Stop as soon as the best objective is at or below this (0: walks N cycles and meets the target).
+    #: Stop as soon as the best objective is at or below this (0: walks N cycles and meets the target;
+    #: below 0: never, the search runs to its generation or time budget).
     target_objective: float = 0.0
     #: "none", "ipop" (restart with doubled population) or "bipop" (alternate large and small populations).
     restarts: str = "none"

@@ -27,6 +27,7 @@ from mujoco import rollout as mj_rollout
 
 from gaitpredict import _native
 from gaitpredict import coordinates as C
+from gaitpredict.config import NON_NEGATIVE, POSITIVE, at_least, between, checked
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.errors import ConfigError
 from gaitpredict.model import skeleton
@@ -39,6 +40,9 @@ _SENS_FALL = slice(8, 14)
 _SENS_LEGS = 14
 
 
+@checked(control_substeps=at_least(1), max_correction_rad=between(0.0, 1.5), contact_threshold_n=POSITIVE,
+         min_swing_s=NON_NEGATIVE, min_pelvis_height_m=NON_NEGATIVE, max_speed=POSITIVE, max_stall_strides=POSITIVE,
+         knee_brace_stiffness_s=POSITIVE, scan_intervals=at_least(1))
 @dataclass(frozen=True)
 class SimConfig:
     """Simulation settings."""

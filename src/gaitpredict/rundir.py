@@ -1,0 +1,93 @@
+"""Run directories: atomic writes, a writability check before any work, and the problem hash.
+
+Every output of a run is written to a temporary file beside its destination, flushed to disk and
+renamed over it, so a kill or a full disk leaves the previous complete file (or none), never a
+truncated one. Append-only logs (``metrics.csv``, ``generations.csv``) are the exception: they
+grow by a flushed line per iteration and are cut back to the last checkpoint on resume.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from gaitpredict.errors import GaitError
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path):
+    """A temporary path beside ``path`` (same suffix, so writers that go by the extension pick the
+    same format) that replaces ``path`` when the block ends without an exception; removed on one.
+    A write error (a full disk, a read-only folder) becomes a one-line ``GaitError``."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise GaitError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise GaitError(f"{path}: cannot write ({exc.strerror or exc}); the previous file is kept") from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    return write_bytes(path, text.encode())
+
+
+def write_json(path: str | Path, data) -> Path:
+    """``data`` as indented JSON (numpy scalars as floats)."""
+    return write_text(path, json.dumps(data, indent=1, default=float))
+
+
+def save_npz(path: str | Path, *, compressed: bool = True, **arrays) -> Path:
+    """``numpy.savez[_compressed]`` to exactly ``path``, atomically."""
+    import numpy as np
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        (np.savez_compressed if compressed else np.savez)(f, **arrays)
+    return Path(path)
+
+
+def check_writable(run_dir: str | Path) -> Path:
+    """Create ``run_dir`` if needed and prove a file can be written there, before any work."""
+    run_dir = Path(run_dir)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".writable.", dir=run_dir)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise GaitError(f"{run_dir}: run directory is not writable ({exc.strerror or exc})") from None
+    return run_dir
+
+
+def problem_hash(cfg_dict: dict, *, free: tuple[str, ...] = ()) -> str:
+    """sha256 of a config (``config.to_dict`` output) without its top-level ``free`` fields: what
+    defines the problem, which a resumed run must not change."""
+    kept = {k: v for k, v in cfg_dict.items() if k not in free}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
+
+
+def truncate_lines(path: Path, keep: int) -> None:
+    """Keep the first ``keep`` lines of a log (a header and the rows a checkpoint covers), atomically."""
+    if path.is_file():
+        lines = path.read_text().splitlines()[:keep]
+        write_text(path, "".join(line + "\n" for line in lines))

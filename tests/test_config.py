@@ -1,0 +1,125 @@
+"""Every field of every config against hostile values: a one-line ConfigError, or a meaning the
+field's docstring gives (listed in ``DOCUMENTED``)."""
+
+import dataclasses
+import math
+
+import pytest
+
+from gaitpredict import config as config_util
+from gaitpredict.errors import ConfigError
+from gaitpredict.policy.ppo import PPOConfig
+from gaitpredict.predict import objective as O
+from gaitpredict.predict.run import PredictConfig
+
+BAD = (math.nan, math.inf, -math.inf, -1, 0, -1.0, 0.0, "wrong", None)
+
+#: (class, field, value) accepted, each with its documented meaning.
+DOCUMENTED = {  # 0 == 0.0 and -1 == -1.0 as keys: one entry covers both
+    ("PredictConfig", "seed", 0): "seed 0 is a seed like any other",
+    ("PredictConfig", "popsize", 0): "0 = pycma's default 4 + 3 ln(n)",
+    ("PredictConfig", "max_minutes", 0): "0 = no wall-clock budget",
+    ("PredictConfig", "target_objective", 0): "0: walks N cycles and meets the target",
+    ("PredictConfig", "target_objective", -1): "below 0: never stop on the objective",
+    ("PredictConfig", "max_restarts", 0): "no restart",
+    ("PredictConfig", "robust_jitter", 0): "all start phases at the optimised one",
+    ("PredictConfig", "workers", 0): "0: all cores",
+    ("PredictConfig", "ray_address", ""): "'' starts a local Ray",
+    ("PredictConfig", "ray_address", "wrong"): "an address, checked when Ray connects",
+    ("ScenarioConfig", "start_phase", 0): "phase 0: right heel strike",
+    ("ScenarioConfig", "reference", "wrong"): "a path, checked before any work (load_reference)",
+    ("ScenarioConfig", "policy", "wrong"): "a path, checked before any work (load_policy)",
+    ("Term", "weight", 0): "weight 0: the term is reported, not counted",
+    ("SimConfig", "knee_brace_deg", None): "none: no brace",
+    ("SimConfig", "max_correction_rad", 0): "0: the policy's corrections are cut to nothing",
+    ("SimConfig", "min_swing_s", 0): "any lift-off counts before a heel strike",
+    ("SimConfig", "min_pelvis_height_m", 0): "no fall by pelvis height",
+    **{("RewardConfig", w, 0): "a reward weight of 0 drops the term"
+       for w in ("w_pose", "w_vel", "w_end", "w_com", "w_torque")},
+    ("EnvConfig", "stiff_knee_share", 0): "0: plain imitation",
+    ("EnvConfig", "stiff_knee_offset_share", 0): "the other coordinates unmodified",
+    ("EnvConfig", "stiff_knee_margin_deg", (0, 0)): "the reference knee clipped at the brace angle itself",
+    ("PPOConfig", "seed", 0): "seed 0 is a seed like any other",
+    ("PPOConfig", "gae_lambda", 0): "lambda 0: one-step TD advantages",
+    ("PPOConfig", "value_coef", 0): "no value loss",
+    ("PPOConfig", "anneal_steps", 0): "0: anneal over total_steps",
+    ("PPOConfig", "checkpoint_every_s", 0): "0: a checkpoint at every iteration's end",
+    ("PPOConfig", "log_std_init", 0): "noise std 1", ("PPOConfig", "log_std_init", -1): "noise std 0.37",
+    ("PPOConfig", "log_std_final", 0): "noise std 1", ("PPOConfig", "log_std_final", -1): "noise std 0.37",
+    ("PPOConfig", "init_from", ""): "'' trains from scratch",
+    ("PPOConfig", "init_from", "wrong"): "a path, checked before any work (load_networks)",
+}
+
+
+def _sections(cfg, out):
+    out.append(cfg)
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(v):
+            _sections(v, out)
+        elif isinstance(v, tuple) and v and dataclasses.is_dataclass(v[0]):
+            for x in v:
+                _sections(x, out)
+    return out
+
+
+def _values(current):
+    if isinstance(current, tuple) and not dataclasses.is_dataclass(current):
+        return [*BAD, *((b,) * max(len(current), 1) for b in BAD)]
+    return BAD
+
+
+def _cases():
+    seen = set()
+    for root in (PredictConfig(), PPOConfig()):
+        for cfg in _sections(root, []):
+            for f in dataclasses.fields(cfg):
+                if dataclasses.is_dataclass(getattr(cfg, f.name)) or (type(cfg).__name__, f.name) in seen:
+                    continue
+                seen.add((type(cfg).__name__, f.name))
+                for bad in _values(getattr(cfg, f.name)):
+                    yield cfg, f.name, bad
+
+
+CASES = list(_cases())
+
+
+def test_the_walk_covers_every_config_class():
+    names = {type(c).__name__ for c, _, _ in CASES}
+    assert names == {"PredictConfig", "ScenarioConfig", "SimConfig", "ModelConfig", "ObjectiveConfig", "Term",
+                     "PPOConfig", "EnvConfig", "RewardConfig"}
+
+
+@pytest.mark.parametrize("cfg,name,bad", CASES, ids=[f"{type(c).__name__}.{n}={b!r}" for c, n, b in CASES])
+def test_every_field_refuses_nonsense(cfg, name, bad):
+    key = (type(cfg).__name__, name, bad)
+    documented = not isinstance(bad, float) or math.isfinite(bad)
+    try:
+        dataclasses.replace(cfg, **{name: bad})
+    except ConfigError as exc:
+        assert "\n" not in str(exc) and name in str(exc)
+        return
+    assert documented and key in DOCUMENTED, f"{key} accepted without a documented meaning"
+
+
+def test_set_names_the_assignment_and_the_field():
+    with pytest.raises(ConfigError, match=r"^--set gamma=nan: PPOConfig.gamma: expected a finite number, found nan$"):
+        config_util.override(PPOConfig(), ["gamma=nan"])
+    with pytest.raises(ConfigError, match=r"ModelConfig.timestep_s: expected a value in \(0.0, 0.05\]"):
+        config_util.override(PredictConfig(), ["scenario.sim.model.timestep_s=0"])
+
+
+def test_from_dict_validates_too():
+    data = config_util.to_dict(PredictConfig())
+    data["scenario"]["sim"]["max_speed"] = "fast"
+    with pytest.raises(ConfigError, match="SimConfig.max_speed: expected a number, found 'fast'"):
+        config_util.from_dict(PredictConfig, data)
+    with pytest.raises(ConfigError, match="expected a mapping"):
+        config_util.from_dict(PredictConfig, [1, 2])
+
+
+def test_objective_term_parameters_are_checked():
+    with pytest.raises(ConfigError, match="unknown parameter 'cycels'"):
+        O.ObjectiveConfig(terms=(O.Term("failure", 1.0, (("cycels", 15.0),)),))
+    with pytest.raises(ConfigError, match="last expected at least 1"):
+        O.ObjectiveConfig(terms=(O.Term("knee_peak", 1.0, (("last", 0.0),)),))
