@@ -170,28 +170,50 @@ def cmd_simulate(args) -> int:
 
 def cmd_train(args) -> int:
     from gaitpredict import config as config_util
-    from gaitpredict.policy.ppo import PPOConfig, Trainer
+    from gaitpredict.policy.ppo import RESUMABLE, PPOConfig, Trainer, problem_hash
 
+    steps = [] if args.steps is None else [f"total_steps={args.steps}"]
     if args.resume:
         run_dir = Path(args.resume)
         info = run_dir / "run.json"
         if not info.is_file():
             raise GaitError(f"{run_dir}: not a training run (no run.json)")
-        cfg = config_util.from_dict(PPOConfig, json.loads(info.read_text())["config"])
+        # --set on resume changes when to stop or how fast to run, recorded in run.json; never the problem
+        for item in args.set:
+            if item.split("=", 1)[0].strip() not in RESUMABLE:
+                raise GaitError(f"--resume with --set {item}: only {', '.join(RESUMABLE)} can change in a "
+                                "running training; start a new run (--set init_from=RUN/checkpoint.pt) for anything else")
+        recorded = _read_json(info)
+        try:
+            cfg = config_util.from_dict(PPOConfig, recorded["config"])
+        except (KeyError, TypeError) as exc:
+            raise GaitError(f"{info}: not a training run's record ({type(exc).__name__}: {exc})") from None
+        except GaitError as exc:
+            raise GaitError(f"{info}: {exc}") from None
+        if recorded.get("problem_sha256") != problem_hash(cfg):
+            raise GaitError(f"{info}: its config no longer matches the problem the run was started on "
+                            "(edited by hand?); nothing was changed")
+        cfg = config_util.override(cfg, steps + args.set)
     else:
         cfg = PPOConfig(clips=args.clips, seed=args.seed)
-        if args.steps:
-            cfg = config_util.override(cfg, [f"total_steps={args.steps}"])
-        cfg = config_util.override(cfg, args.set)
+        cfg = config_util.override(cfg, steps + args.set)
         run_dir = Path(args.run_dir or f"runs/train-{cfg.clips}-seed{cfg.seed}")
-        if (run_dir / "checkpoint.pt").exists():
+        if (run_dir / "checkpoint.pt").exists() or (run_dir / "run.json").exists():
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir} or another --run-dir")
-    if args.resume and args.steps:
-        cfg = config_util.override(cfg, [f"total_steps={args.steps}"])
     print(f"run directory: {run_dir}")
     Trainer(cfg, run_dir).train(resume=bool(args.resume))
     print(f"policy: {run_dir / 'policy.npz'}")
     return 0
+
+
+def _read_json(path: Path):
+    """A JSON file, or a one-line GaitError naming it."""
+    try:
+        return json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise GaitError(f"{path}: not valid JSON ({exc})") from None
 
 
 def cmd_evaluate_policy(args) -> int:
@@ -357,7 +379,7 @@ def _add_stage_commands(sub) -> None:
 
     t = sub.add_parser("train", help="PPO training of the correction policy")
     t.add_argument("--clips", default="1-8", help="1-based C0 cycles, e.g. 1-8 or 3")
-    t.add_argument("--steps", type=int, default=0, help="total policy steps")
+    t.add_argument("--steps", type=int, default=None, help="total policy steps")
     t.add_argument("--seed", type=int, default=1)
     t.add_argument("--resume", default=None, metavar="RUN")
     t.add_argument("--run-dir", default=None)

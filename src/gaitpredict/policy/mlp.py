@@ -7,6 +7,7 @@ Prediction needs no torch: ``NumpyPolicy`` is what the simulator calls.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,13 +54,37 @@ class NumpyPolicy:
                 x = np.tanh(x)
         return x.astype(np.float64)
 
-    def save(self, path: str | Path) -> None:
-        arrays = {"obs_mean": self.obs_mean, "obs_std": self.obs_std}
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The policy as the arrays of its .npz (weights and biases as float32)."""
+        arrays = {"__kind__": np.array("Policy"), "__meta__": np.array(json.dumps(self.meta)),
+                  "obs_mean": self.obs_mean, "obs_std": self.obs_std}
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             arrays[f"w{i}"] = w.astype(np.float32)
             arrays[f"b{i}"] = b.astype(np.float32)
-        np.savez_compressed(Path(path), __kind__=np.array("Policy"), __meta__=np.array(json.dumps(self.meta)),
-                            **arrays)
+        return arrays
+
+    def save(self, path: str | Path) -> None:
+        from gaitpredict.rundir import save_npz
+
+        save_npz(path, **self.arrays())
+
+    @staticmethod
+    def check_arrays(path, obs_mean, obs_std, weights, biases) -> None:
+        """Raise a one-line GaitError unless the layers chain (observation -> hidden ... -> action)
+        and every number is finite (``obs_std`` positive)."""
+        shapes = [np.shape(w) for w in weights]
+        chain = (np.ndim(obs_mean) == 1 and np.shape(obs_std) == np.shape(obs_mean) and len(weights) > 0
+                 and len(weights) == len(biases) and all(len(s) == 2 for s in shapes)
+                 and all(np.shape(b) == (s[1],) for s, b in zip(shapes, biases))
+                 and shapes[0][0] == np.shape(obs_mean)[0]
+                 and all(shapes[i + 1][0] == shapes[i][1] for i in range(len(shapes) - 1)))
+        if not chain:
+            raise GaitError(f"{path}: policy layers do not chain (observation {np.shape(obs_mean)}, layers {shapes}, "
+                            f"biases {[np.shape(b) for b in biases]})")
+        if not all(np.isfinite(a).all() for a in (obs_mean, obs_std, *weights, *biases)):
+            raise GaitError(f"{path}: policy holds NaN or infinite numbers")
+        if not (np.asarray(obs_std) > 0).all():
+            raise GaitError(f"{path}: policy observation std must be positive")
 
     @staticmethod
     def load(path: str | Path) -> NumpyPolicy:
@@ -68,12 +93,15 @@ class NumpyPolicy:
                 if str(z["__kind__"]) != "Policy":
                     raise GaitError(f"{path}: expected a Policy .npz, found {z['__kind__']}")
                 n = sum(1 for k in z.files if k.startswith("w"))
-                return NumpyPolicy(z["obs_mean"], z["obs_std"],
-                                   tuple(z[f"w{i}"].astype(np.float32) for i in range(n)),
-                                   tuple(z[f"b{i}"].astype(np.float32) for i in range(n)),
-                                   json.loads(str(z["__meta__"])))
-        except (OSError, ValueError, KeyError) as exc:
+                parts = (z["obs_mean"], z["obs_std"], tuple(z[f"w{i}"].astype(np.float32) for i in range(n)),
+                         tuple(z[f"b{i}"].astype(np.float32) for i in range(n)))
+                meta = json.loads(str(z["__meta__"]))
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
             raise GaitError(f"{path}: cannot read policy .npz ({exc})") from None
+        if not isinstance(meta, dict):
+            raise GaitError(f"{path}: policy metadata is not a JSON object")
+        NumpyPolicy.check_arrays(path, *parts)
+        return NumpyPolicy(*parts, meta)
 
 
 SHIPPED = Path(__file__).with_name("shipped") / "policy.npz"
