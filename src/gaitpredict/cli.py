@@ -91,8 +91,43 @@ def cmd_data_show(args) -> int:
 
 # -- parser -----------------------------------------------------------------------------------
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors on one line, like every other error."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _count(lo: int):
+    """An argparse type: an integer at least ``lo``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, found {value}")
+        return value
+    return parse
+
+
+def _number(lo: float, hi: float, *, low_open: bool = False, high_open: bool = False):
+    """An argparse type: a finite number in [lo, hi] (either end open)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+        inside = (value > lo if low_open else value >= lo) and (value < hi if high_open else value <= hi)
+        if not inside:  # NaN is never inside
+            span = f"{'(' if low_open else '['}{lo}, {hi}{')' if high_open else ']'}"
+            raise argparse.ArgumentTypeError(f"expected a number in {span}, found {text}")
+        return value
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gaitpredict", description="Predictive gait simulation.")
+    p = _Parser(prog="gaitpredict", description="Predictive gait simulation.")
     sub = p.add_subparsers(dest="command", required=True)
 
     data = sub.add_parser("data", help="datasets: list, fetch, import, show").add_subparsers(dest="data_cmd",
@@ -108,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.set_defaults(func=cmd_data_import)
     s = data.add_parser("show", help="summary table and plot of a dataset's or a file's gait cycles")
     s.add_argument("name", help="dataset name (falisse2019) or a .mot/.sto/.csv/.mat file")
-    s.add_argument("--trial", type=int, default=None, help="1-based cycle number")
+    s.add_argument("--trial", type=_count(1), default=None, help="1-based cycle number")
     s.add_argument("--plot", default=None, help="write a PNG of all cycles per coordinate (deg)")
     s.set_defaults(func=cmd_data_show)
 
@@ -118,11 +153,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # usage errors (one line, _Parser) and --help
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except GaitError as exc:
         print(f"gaitpredict: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the user named, or the disk: one line, not a traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"gaitpredict: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("gaitpredict: interrupted", file=sys.stderr)
@@ -260,24 +302,31 @@ def cmd_predict(args) -> int:
                 raise GaitError(f"--resume with --set {item}: only {', '.join(R.RESUMABLE)} can change "
                                 "in a running search; start a new run for anything else")
         cfg = config_util.override(R.load_config(run_dir), args.set)
-        if args.set:
-            from gaitpredict.predict.evaluate import save_json
-
-            save_json(run_dir / "config.json", config_util.to_dict(cfg))
+        R.check_problem(run_dir, cfg)
     else:
         cfg = R.PredictConfig()
         if args.full:
             cfg = config_util.override(cfg, [f"{k}={v}" for k, v in R.FULL.items()])
         cfg = config_util.override(cfg, args.set)
         run_dir = Path(args.run_dir or time.strftime("runs/predict-%Y%m%d-%H%M%S"))
-        if (run_dir / "state.pkl").exists():
+        if any((run_dir / f).exists() for f in ("state.npz", "state.pkl", "config.json")):
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir}")
     args.executor = args.executor or cfg.executor
+    args.workers = cfg.workers if args.workers is None else args.workers
+    args.address = cfg.ray_address if args.address is None else args.address
     from gaitpredict.predict.evaluate import load_policy, load_reference
+    from gaitpredict.rundir import check_writable
 
     load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
     load_policy(cfg.scenario.policy)
     run = R.PredictionRun(cfg, run_dir)
+    check_writable(run_dir)
+    if args.resume:
+        run.load_state()  # a bad or foreign state fails here, before anything is written
+        if args.set:
+            from gaitpredict.rundir import write_json
+
+            write_json(run_dir / "config.json", config_util.to_dict(cfg))
     print(f"run directory: {run_dir}  ({run.space.size} parameters, executor {args.executor})")
     ex = _executor(args)
     try:
@@ -305,7 +354,13 @@ def cmd_predict(args) -> int:
 
 def cmd_robustness(args) -> int:
     from gaitpredict.predict.robustness import robustness
+    from gaitpredict.predict.run import load_config
+    from gaitpredict.rundir import check_writable
 
+    cfg = load_config(Path(args.run))  # a bad run fails before any simulation
+    args.workers = cfg.workers if args.workers is None else args.workers
+    args.address = cfg.ray_address if args.address is None else args.address
+    check_writable(Path(args.run))
     ex = _executor(args)
     try:
         rb = robustness(Path(args.run), ex, n=args.n, jitter=args.jitter, seed=args.seed)
@@ -362,15 +417,17 @@ def cmd_curves_presets(args) -> int:
 
 def _add_executor_args(p) -> None:
     p.add_argument("--executor", choices=("serial", "pool", "ray"), default=None)
-    p.add_argument("--workers", type=int, default=0, help="pool/ray workers (0: all cores)")
-    p.add_argument("--address", default="", help="Ray cluster address ('' starts a local instance)")
+    p.add_argument("--workers", type=_count(0), default=None,
+                   help="pool/ray workers (0: all cores; default: the config's workers)")
+    p.add_argument("--address", default=None, help="Ray cluster address ('' starts a local instance; "
+                   "default: the config's ray_address)")
 
 
 def _add_stage_commands(sub) -> None:
     s = sub.add_parser("simulate", help="simulate a built-in C0 cycle, open loop or with a policy")
     s.add_argument("--cycle", type=int, default=1, help="1-based C0 cycle (1..11)")
-    s.add_argument("--cycles", type=int, default=15)
-    s.add_argument("--phase", type=float, default=0.0, help="start phase in [0, 1)")
+    s.add_argument("--cycles", type=_count(1), default=15)
+    s.add_argument("--phase", type=_number(0.0, 1.0, high_open=True), default=0.0, help="start phase in [0, 1)")
     s.add_argument("--policy", default=None, help="'shipped' or a policy .npz (default: open loop)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--video", default=None, help="render an mp4 offscreen")
@@ -379,8 +436,8 @@ def _add_stage_commands(sub) -> None:
 
     t = sub.add_parser("train", help="PPO training of the correction policy")
     t.add_argument("--clips", default="1-8", help="1-based C0 cycles, e.g. 1-8 or 3")
-    t.add_argument("--steps", type=int, default=None, help="total policy steps")
-    t.add_argument("--seed", type=int, default=1)
+    t.add_argument("--steps", type=_count(1), default=None, help="total policy steps")
+    t.add_argument("--seed", type=_count(0), default=1)
     t.add_argument("--resume", default=None, metavar="RUN")
     t.add_argument("--run-dir", default=None)
     t.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="edit PPOConfig")
@@ -388,8 +445,8 @@ def _add_stage_commands(sub) -> None:
 
     e = sub.add_parser("evaluate-policy", help="walk test of policies on all 11 C0 cycles")
     e.add_argument("policy", nargs="+", help="'shipped' or a policy .npz; several: their success matrix")
-    e.add_argument("--cycles", type=int, default=15)
-    e.add_argument("--brace", type=float, default=None, metavar="DEG",
+    e.add_argument("--cycles", type=_count(1), default=15)
+    e.add_argument("--brace", type=_number(0.0, 120.0, low_open=True, high_open=True), default=None, metavar="DEG",
                    help="brace the right knee at DEG flexion and clip each reference's knee there")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate_policy)
@@ -398,7 +455,7 @@ def _add_stage_commands(sub) -> None:
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
     p.add_argument("--resume", default=None, metavar="RUN")
     p.add_argument("--run-dir", default=None)
-    p.add_argument("--robustness-n", type=int, default=100)
+    p.add_argument("--robustness-n", type=_count(1), default=100)
     p.add_argument("--no-robustness", action="store_true")
     p.add_argument("--no-report", action="store_true")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
@@ -408,9 +465,9 @@ def _add_stage_commands(sub) -> None:
 
     r = sub.add_parser("robustness", help="re-simulate a prediction from jittered start phases")
     r.add_argument("run")
-    r.add_argument("--n", type=int, default=100)
-    r.add_argument("--jitter", type=float, default=0.02)
-    r.add_argument("--seed", type=int, default=1)
+    r.add_argument("--n", type=_count(1), default=100)
+    r.add_argument("--jitter", type=_number(0.0, 0.5), default=0.02, help="fraction of a cycle, in [0, 0.5]")
+    r.add_argument("--seed", type=_count(0), default=1)
     _add_executor_args(r)
     r.set_defaults(func=cmd_robustness, executor="pool")
 
@@ -426,7 +483,7 @@ def _add_stage_commands(sub) -> None:
     cf = c.add_parser("fit", help="fit every cycle and coordinate; write a report")
     cf.add_argument("name", help="dataset name (falisse2019) or a data file")
     cf.add_argument("--report", required=True, metavar="DIR")
-    cf.add_argument("--k-sweep", type=int, nargs="*", default=[4, 6, 8, 12, 16, 24])
+    cf.add_argument("--k-sweep", type=_count(4), nargs="*", default=[4, 6, 8, 12, 16, 24])
     cf.add_argument("--refit", action="store_true", help="fit every cycle again instead of measuring the library")
     cf.set_defaults(func=cmd_curves_fit)
     cb = c.add_parser("build-library", help="regenerate the built-in reference library (needs falisse2019)")

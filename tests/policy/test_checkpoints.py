@@ -129,7 +129,7 @@ def test_a_non_finite_update_stops_and_keeps_the_last_good_checkpoint(tmp_path, 
 
 def test_steps_zero_is_an_error(tmp_path, capsys):
     assert main(["train", "--run-dir", str(tmp_path / "r"), "--steps", "0"]) == 2
-    assert "PPOConfig.total_steps: expected at least 1, found 0" in _one_line_error(capsys)
+    assert "argument --steps: expected an integer >= 1, found 0" in _one_line_error(capsys)
     assert not (tmp_path / "r").exists()
 
 

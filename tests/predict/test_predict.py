@@ -57,7 +57,7 @@ def test_heading_term_penalises_turning_beyond_the_tolerance():
 def test_unknown_term_is_a_config_error():
     from gaitpredict.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="unknown term"):
+    with pytest.raises(ConfigError, match="Term.name: expected a known term"):
         O.ObjectiveConfig(terms=(O.Term("knee_peek", 1.0),))
 
 
@@ -108,7 +108,7 @@ def test_search_finishes_and_reproduces(tmp_path, zero_policy):
     pred = run.finish(st)
     assert pred["reproduced"] and pred["objective"] == pred["objective_reevaluated"]
     assert pred["parameters"] == 48 and st.generation == 2
-    for f in ("prediction.mot", "best_rollout.npz", "generations.csv", "config.json", "state.pkl"):
+    for f in ("prediction.mot", "best_rollout.npz", "generations.csv", "config.json", "state.npz"):
         assert (tmp_path / "run" / f).is_file()
     assert list((tmp_path / "run" / "cma").glob("restart0_*"))
 
@@ -135,10 +135,8 @@ def test_kill_and_resume_loses_at_most_one_generation(tmp_path, zero_policy):
     p.send_signal(signal.SIGKILL)
     p.wait()
     done_before = len((killed / "generations.csv").read_text().splitlines()) - 1
-    import pickle
-
-    with open(killed / "state.pkl", "rb") as f:
-        saved = pickle.load(f).generation
+    with np.load(killed / "state.npz", allow_pickle=False) as z:
+        saved = json.loads(str(z["__meta__"]))["generation"]
     assert saved >= done_before - 1  # at most one generation lost
     assert launch(None, "--resume", str(killed)).wait() == 0
     whole = tmp_path / "whole"

@@ -135,11 +135,13 @@ def load_json(path: Path):
         raise GaitError(f"{path}: missing (has the run finished?)")
     try:
         return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise GaitError(f"{path}: not valid JSON ({exc})") from None
+    except OSError as exc:
+        raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
 def save_json(path: Path, data) -> None:
-    tmp = Path(path).with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=float))
-    tmp.replace(path)
+    from gaitpredict.rundir import write_json
+
+    write_json(path, data)

@@ -20,7 +20,8 @@ from gaitpredict.errors import ConfigError
 from gaitpredict.sim.simulator import Rollout, heading_yaw
 
 
-@checked(name=Rule("a term of objective.TERMS", lambda n: n in TERMS), weight=NON_NEGATIVE)
+@checked(name=Rule("a known term (objective.TERMS: failure, knee_peak, heading, joint_range, speed)",
+                   lambda n: n in TERMS), weight=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Term:
     """One weighted objective term; ``params`` are the term function's keyword arguments

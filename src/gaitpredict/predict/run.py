@@ -1,17 +1,26 @@
 """The prediction run: CMA-ES (pycma) over the modification vector, resumable per generation.
 
-Everything lives in the run directory: ``config.json``, ``run.json`` (versions, git hash),
-``state.pkl`` (CMA-ES state after every generation), ``generations.csv``, pycma's own files under
-``cma/``, and at the end ``prediction.json`` plus the best candidate's curves and rollout.
+Everything lives in the run directory: ``config.json``, ``run.json`` (versions, git hash, the
+problem's hash), ``state.npz`` (the search after every generation), ``generations.csv``, pycma's
+own files under ``cma/``, and at the end ``prediction.json`` plus the best candidate's curves and
+rollout.
+
+The search state is data, never code: every generation's objective values, a digest of its
+candidates, its restart and population size, as arrays, plus numpy's global generator (which
+pycma samples from) and the best candidate, and a JSON record. CMA-ES is deterministic given its
+seed and what it was told, so ``resume`` rebuilds pycma's state by replaying the recorded
+generations through ask and tell (no simulation), checks each generation's candidates against
+their digest, and continues: a killed run ends where an unbroken one ends.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
-import pickle
 import platform
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +34,7 @@ from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.objective import knee_target_deg
 from gaitpredict.provenance import git_hash
+from gaitpredict.rundir import atomic_path, problem_hash, save_npz, truncate_lines, write_json
 
 
 @checked(seed=at_least(0), sigma0=between(0.0, 1.0, low_open=True), popsize=zero_or(at_least(2)),
@@ -66,6 +76,17 @@ RESUMABLE = ("max_generations", "max_minutes", "target_objective", "max_restarts
              "ray_address")
 
 
+def problem_of(cfg: PredictConfig) -> str:
+    """The hash of what a prediction searches (its config without ``RESUMABLE``)."""
+    return problem_hash(config_util.to_dict(cfg), free=RESUMABLE)
+
+
+def _digest(xs) -> np.ndarray:
+    """16 bytes that identify a generation's candidates, bit for bit."""
+    return np.frombuffer(hashlib.blake2b(np.ascontiguousarray(np.asarray(xs, dtype=np.float64)).tobytes(),
+                                         digest_size=16).digest(), np.uint8)
+
+
 def phase_offsets(cfg: PredictConfig) -> np.ndarray:
     if cfg.robust_phases <= 1:
         return np.zeros(1)
@@ -86,8 +107,8 @@ class SearchState:
     best_objective: float
     best_summary: dict
     wall_s: float
-    #: pycma samples from numpy's global generator (seeded from its options): kept for exact resume.
-    numpy_rng: tuple = ()
+    #: Every generation so far: (restart, population size, digest of the candidates, objectives).
+    history: list = field(default_factory=list)
 
 
 class PredictionRun:
@@ -139,46 +160,91 @@ class PredictionRun:
     # persistence -----------------------------------------------------------------------------
     @property
     def state_path(self) -> Path:
-        return self.run_dir / "state.pkl"
+        return self.run_dir / "state.npz"
 
     def save_state(self, st: SearchState) -> None:
-        st.numpy_rng = np.random.get_state()
-        tmp = self.state_path.with_suffix(".tmp")
-        with open(tmp, "wb") as f:
-            pickle.dump(st, f)
-        tmp.replace(self.state_path)
+        """The search as arrays and JSON (``allow_pickle=False`` reads it), atomically."""
+        kind, keys, pos, has_gauss, cached = np.random.get_state()
+        h = st.history
+        meta = {"format": "gaitpredict-cma-1", "problem": problem_of(self.cfg), "generation": st.generation,
+                "evaluations": st.evaluations, "restart": st.restart, "popsize": st.popsize,
+                "best_objective": st.best_objective, "best_summary": st.best_summary, "wall_s": st.wall_s,
+                "numpy_rng": [kind, int(pos), int(has_gauss), float(cached)]}
+        save_npz(self.state_path, compressed=False, __kind__=np.array("SearchState"),
+                 __meta__=np.array(json.dumps(meta, default=float)), best_x=np.asarray(st.best_x, dtype=np.float64),
+                 restarts=np.array([r for r, _, _, _ in h], np.int64), popsizes=np.array([p for _, p, _, _ in h], np.int64),
+                 digests=np.array([d for _, _, d, _ in h], np.uint8).reshape(len(h), 16),
+                 counts=np.array([len(o) for *_, o in h], np.int64),
+                 objectives=np.concatenate([np.asarray(o, dtype=np.float64) for *_, o in h]) if h else np.zeros(0),
+                 numpy_keys=np.asarray(keys, np.uint32))
 
-    def load_state(self) -> SearchState:
-        with open(self.state_path, "rb") as f:
-            return pickle.load(f)
+    def load_state(self) -> dict:
+        """``state.npz`` as a dict (meta fields, arrays, ``history``); a bad file is one line."""
+        path = self.state_path
+        if not path.is_file():
+            old = self.run_dir / "state.pkl"
+            raise GaitError(f"{self.run_dir}: no state.npz to resume from" + (
+                " (state.pkl, from an older version, is not read: pickles can run code)" if old.exists() else ""))
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if str(z["__kind__"]) != "SearchState":
+                    raise GaitError(f"{path}: expected a search state, found {z['__kind__']}")
+                meta = json.loads(str(z["__meta__"]))
+                arrays = {k: z[k] for k in ("best_x", "restarts", "popsizes", "digests", "counts", "objectives",
+                                            "numpy_keys")}
+            if meta.get("format") != "gaitpredict-cma-1":
+                raise GaitError(f"{path}: format gaitpredict-cma-1 expected, found {meta.get('format')!r}")
+            bounds = np.cumsum([0, *arrays["counts"].tolist()])
+            objs = arrays["objectives"]
+            if bounds[-1] != objs.size or arrays["digests"].shape != (len(arrays["counts"]), 16):
+                raise ValueError("per-generation arrays of different lengths")
+            meta["history"] = [(int(r), int(p), d, objs[a:b].tolist()) for r, p, d, a, b in zip(
+                arrays["restarts"], arrays["popsizes"], arrays["digests"], bounds[:-1], bounds[1:])]
+            meta["generation"], meta["best_objective"] = int(meta["generation"]), float(meta["best_objective"])
+            meta["wall_s"], meta["evaluations"] = float(meta["wall_s"]), int(meta["evaluations"])
+            kind, pos, has_gauss, cached = meta["numpy_rng"]
+            meta["numpy_rng"] = (str(kind), arrays["numpy_keys"], int(pos), int(has_gauss), float(cached))
+            meta["best_x"] = arrays["best_x"]
+        except GaitError:
+            raise
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+            raise GaitError(f"{path}: damaged or not a search state ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+        if meta["generation"] != len(meta["history"]):
+            raise GaitError(f"{path}: records {len(meta['history'])} generations, says {meta['generation']}")
+        if meta.get("problem") != problem_of(self.cfg):
+            raise GaitError(f"{path}: the search state belongs to another problem than config.json describes; "
+                            "start a new run")
+        return meta
 
     def write_run_info(self) -> None:
         import mujoco
 
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        E.save_json(self.run_dir / "config.json", config_util.to_dict(self.cfg))
-        E.save_json(self.run_dir / "run.json", {
+        write_json(self.run_dir / "config.json", config_util.to_dict(self.cfg))
+        write_json(self.run_dir / "run.json", {
             "git": git_hash(), "python": platform.python_version(),
             "versions": {"mujoco": mujoco.__version__, "cma": cma.__version__, "numpy": np.__version__},
-            "parameters": self.space.size, "labels": self.space.labels()})
+            "problem_sha256": problem_of(self.cfg), "parameters": self.space.size, "labels": self.space.labels()})
 
     # the loop --------------------------------------------------------------------------------
     def search(self, executor, *, resume: bool = False, progress: bool = True) -> SearchState:
         cfg = self.cfg
+        st = SearchState(self._new_es(0, cfg.popsize) if not resume else None, 0, cfg.popsize, 0, 0, self.x0(),
+                         float("inf"), {}, 0.0)
+        replay: list = []
         if resume:
-            if not self.state_path.is_file():
-                raise GaitError(f"{self.run_dir}: no state.pkl to resume from")
-            st = self.load_state()
-            np.random.set_state(st.numpy_rng)
+            saved = self.load_state()  # checked before anything is written
+            replay = saved["history"]
+            st.es = self._new_es(0, cfg.popsize)
+            st.wall_s = saved["wall_s"]
         else:
             self.write_run_info()
-            st = SearchState(self._new_es(0, cfg.popsize), 0, cfg.popsize, 0, 0, self.x0(), float("inf"), {}, 0.0)
         csv_path = self.run_dir / "generations.csv"
         if resume and csv_path.is_file():  # drop rows of a generation whose state was not saved
-            lines = csv_path.read_text().splitlines()[: st.generation + 1]
-            csv_path.write_text("\n".join(lines) + "\n")
+            truncate_lines(csv_path, len(replay) + 1)
         if not resume or not csv_path.is_file():
-            with open(csv_path, "w", newline="") as f:
+            with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as f:
                 csv.writer(f).writerow(["generation", "restart", "evaluations", "best_objective", "gen_best",
                                         "gen_median", "success_rate", "best_failure", "best_knee_peak",
                                         "gen_best_failure_term", "gen_best_knee_term", "wall_s"])
@@ -186,12 +252,25 @@ class PredictionRun:
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(initial=st.generation, unit="gen", dynamic_ncols=True)
+            bar = tqdm(initial=len(replay), unit="gen", dynamic_ncols=True)
         try:
-            while st.generation < cfg.max_generations and st.best_objective > cfg.target_objective:
-                if cfg.max_minutes and st.wall_s > 60.0 * cfg.max_minutes:
-                    break
-                if st.es.stop():
+            while True:
+                replaying = st.generation < len(replay)
+                if not replaying:
+                    if st.generation == len(replay) and resume:
+                        self._replayed(st, saved)
+                        resume = False
+                    if st.generation >= cfg.max_generations or st.best_objective <= cfg.target_objective:
+                        break
+                    if cfg.max_minutes and st.wall_s > 60.0 * cfg.max_minutes:
+                        break
+                stop = st.es.stop()
+                if replaying:  # restarts as recorded (max_restarts may have changed since)
+                    restart, popsize, digest, objs = replay[st.generation]
+                    if restart != st.restart:
+                        st.restart, st.popsize = restart, popsize
+                        st.es = self._new_es(restart, popsize)
+                elif stop:
                     if cfg.restarts == "none" or st.restart >= cfg.max_restarts:
                         break
                     st.restart += 1
@@ -200,15 +279,25 @@ class PredictionRun:
                     st.es = self._new_es(st.restart, st.popsize)
                 t0 = time.perf_counter()
                 xs = st.es.ask()
-                results = self.evaluate(executor, xs)
-                objs = [r["objective"] for r in results]
+                if replaying:
+                    if not np.array_equal(_digest(xs), digest) or len(objs) != len(xs):
+                        raise GaitError(f"{self.state_path}: replaying generation {st.generation + 1} gave other "
+                                        "candidates than were evaluated (changed code or libraries?); cannot resume")
+                    results = None
+                else:
+                    results = self.evaluate(executor, xs)
+                    objs = [r["objective"] for r in results]
                 st.es.tell(xs, objs)
                 st.es.logger.add()
                 st.generation += 1
                 st.evaluations += len(xs) * len(self.offsets)
+                st.history.append((st.restart, st.popsize, _digest(xs), list(objs)))
                 i = int(np.argmin(objs))
                 if objs[i] < st.best_objective:
-                    st.best_objective, st.best_x, st.best_summary = objs[i], np.asarray(xs[i]).copy(), results[i]
+                    st.best_objective, st.best_x = objs[i], np.asarray(xs[i]).copy()
+                    st.best_summary = results[i] if results else {}
+                if replaying:
+                    continue
                 st.wall_s += time.perf_counter() - t0
                 gb = results[i]["phases"][0]["terms"]
                 success = float(np.mean([r["success_rate"] for r in results]))
@@ -231,6 +320,15 @@ class PredictionRun:
                 bar.close()
         return st
 
+    def _replayed(self, st: SearchState, saved: dict) -> None:
+        """After the replay: the search must stand where it was saved; the best candidate's summary
+        and numpy's generator come from the state."""
+        if (st.generation, st.evaluations, st.restart) != (saved["generation"], saved["evaluations"], saved["restart"]) \
+                or st.best_objective != saved["best_objective"] or not np.array_equal(st.best_x, saved["best_x"]):
+            raise GaitError(f"{self.state_path}: the replayed search does not reach the saved state; cannot resume")
+        st.best_summary = saved["best_summary"]
+        np.random.set_state(saved["numpy_rng"])
+
     def finish(self, st: SearchState) -> dict:
         """Re-simulate the best candidate here, check it reproduces, save the prediction."""
         vector = self.to_physical(st.best_x)
@@ -239,9 +337,11 @@ class PredictionRun:
         scen = self.cfg.scenario
         ctx = E.context(scen)
         curves = ctx.space.apply(ctx.reference, vector, name="prediction")
-        curves.save(self.run_dir / "best_curves.npz")
+        with atomic_path(self.run_dir / "best_curves.npz") as tmp:
+            curves.save(tmp)
         rollout = ctx.simulate(vector)
-        rollout.save(self.run_dir / "best_rollout.npz")
+        with atomic_path(self.run_dir / "best_rollout.npz") as tmp:
+            rollout.save(tmp)
         from gaitpredict.report.export import write_csv, write_mot
 
         coords = rollout.coordinates()
@@ -261,7 +361,7 @@ class PredictionRun:
             "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None,
             "robust_phases": self.cfg.robust_phases,
         }
-        E.save_json(self.run_dir / "prediction.json", pred)
+        write_json(self.run_dir / "prediction.json", pred)
         if not reproduced:
             raise GaitError(f"{self.run_dir}: best candidate re-simulated to objective {again['objective']!r}, "
                             f"stored {st.best_objective!r}: the simulation is not deterministic")
@@ -272,4 +372,20 @@ def load_config(run_dir: Path) -> PredictConfig:
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise GaitError(f"{run_dir}: not a prediction run (no config.json)")
-    return config_util.from_dict(PredictConfig, json.loads(path.read_text()))
+    data = E.load_json(path)
+    try:
+        return config_util.from_dict(PredictConfig, data)
+    except GaitError as exc:
+        raise GaitError(f"{path}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise GaitError(f"{path}: not a prediction config ({exc})") from None
+
+
+def check_problem(run_dir: Path, cfg: PredictConfig) -> None:
+    """A one-line error unless ``cfg`` is the problem the run in ``run_dir`` was started on."""
+    info = Path(run_dir) / "run.json"
+    data = E.load_json(info) if info.is_file() else {}
+    recorded = data.get("problem_sha256") if isinstance(data, dict) else None
+    if recorded != problem_of(cfg):
+        raise GaitError(f"{Path(run_dir) / 'config.json'}: does not describe the problem this run was started on "
+                        f"(run.json records another; edited by hand?); nothing was changed")
