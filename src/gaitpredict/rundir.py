@@ -17,6 +17,11 @@ from pathlib import Path
 
 from gaitpredict.errors import GaitError
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+#: What a plainly created file gets (mkstemp makes its files private).
+_FILE_MODE = 0o666 & ~_UMASK
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path):
@@ -34,6 +39,7 @@ def atomic_path(path: str | Path):
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+        os.chmod(tmp, _FILE_MODE)
         os.replace(tmp, path)
     except OSError as exc:
         raise GaitError(f"{path}: cannot write ({exc.strerror or exc}); the previous file is kept") from None

@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from gaitpredict.errors import GaitError
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.objective import knee_target_deg
 from gaitpredict.predict.run import load_config
+from gaitpredict.rundir import check_writable, save_npz
 
 #: The gait cycle (0-based) that Figure 1 of the paper shows: the 13th.
 FIGURE_CYCLE = 12
@@ -21,15 +23,22 @@ def robustness(run_dir: Path, executor, *, n: int = 100, jitter: float = 0.02, s
     run_dir = Path(run_dir)
     cfg = load_config(run_dir)
     pred = E.load_json(run_dir / "prediction.json")
-    vector = np.array(pred["vector"])
+    check_writable(run_dir)  # before any simulation
+    try:
+        vector = np.array(pred["vector"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        vector = np.zeros(0)
+    if vector.shape != (E.space_of(cfg.scenario).size,) or not np.isfinite(vector).all():
+        raise GaitError(f"{run_dir / 'prediction.json'}: vector of {E.space_of(cfg.scenario).size} finite numbers "
+                        f"expected, found shape {vector.shape}")
     offsets = np.random.default_rng(np.random.SeedSequence([seed, 7])).uniform(-jitter, jitter, n)
     # Keep the 13th gait cycle of every run for the Figure-1 plot.
     tasks = [(cfg.scenario, vector, float(o), FIGURE_CYCLE) for o in offsets]
     results = executor.map(E.evaluate_task, tasks)
     cycles = np.array([r["cycle"] if r["success"] and r.get("cycle") is not None else np.full((101, 29), np.nan)
                        for r in results])
-    np.savez_compressed(run_dir / "robustness_cycles.npz", cycles=cycles, offsets=offsets,
-                        success=np.array([r["success"] for r in results]))
+    save_npz(run_dir / "robustness_cycles.npz", cycles=cycles, offsets=offsets,
+             success=np.array([r["success"] for r in results]))
     target = knee_target_deg(cfg.scenario.objective)
     walked = [r for r in results if r["success"]]
     held = [r for r in walked if r["knee_peak_last10_deg"] <= target + 1e-9]

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.rundir import write_text
 
 
 def storage_table(coordinates: np.ndarray) -> np.ndarray:
@@ -34,8 +35,7 @@ def write_mot(path: str | Path, time_s: np.ndarray, coordinates: np.ndarray, *, 
     for t, row in zip(time_s, table):
         lines.append("\t".join(repr(float(v)) for v in (t, *row)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def write_csv(path: str | Path, time_s: np.ndarray, coordinates: np.ndarray) -> Path:
@@ -46,5 +46,4 @@ def write_csv(path: str | Path, time_s: np.ndarray, coordinates: np.ndarray) -> 
     for t, row in zip(time_s, table):
         lines.append(",".join(repr(float(v)) for v in (t, *row)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(path, "\n".join(lines) + "\n")

@@ -9,16 +9,19 @@ from __future__ import annotations
 import base64
 import html
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.curves.curveset import CurveSet
+from gaitpredict.errors import GaitError
 from gaitpredict.predict import compensation
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.report import plots
+from gaitpredict.rundir import check_writable, write_text
 from gaitpredict.sim.simulator import Rollout
 
 SHIPPED_TRAINING_CURVE = Path(__file__).parents[1] / "policy" / "shipped" / "training_curve.png"
@@ -56,7 +59,8 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     pred = E.load_json(run_dir / "prediction.json")
     info = E.load_json(run_dir / "run.json")
     rob = E.load_json(run_dir / "robustness.json") if (run_dir / "robustness.json").is_file() else None
-    rollout = Rollout.load(run_dir / "best_rollout.npz")
+    check_writable(run_dir)
+    rollout = _read(run_dir / "best_rollout.npz", Rollout.load)
     reference = E.load_reference(cfg.scenario.reference)
     fig_dir = run_dir / "figures"
     fig_dir.mkdir(exist_ok=True)
@@ -67,8 +71,7 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     k13 = 12 if len(rollout.cycle_bounds()) > 12 else len(rollout.cycle_bounds()) - 1
     best_cycle = compensation.cycle_coordinates(rollout, k13) if k13 >= 0 else None
     if (run_dir / "robustness_cycles.npz").is_file():
-        with np.load(run_dir / "robustness_cycles.npz") as z:
-            preds = z["cycles"]
+        preds = _read(run_dir / "robustness_cycles.npz", _robustness_cycles)
     else:
         preds = np.array([best_cycle]) if best_cycle is not None else np.zeros((0, 101, 29))
     names = [c.name for c in space.coordinates] + [n for n in plots.MAIN_COORDINATES
@@ -158,8 +161,24 @@ balance policy. Angles in degrees, gait2392 sign conventions (knee flexion negat
 <li><a href="config.json">config.json</a></li><li><a href="generations.csv">generations.csv</a></li></ul>
 </body></html>"""
     out = run_dir / "report.html"
-    out.write_text(body)
-    return out
+    return write_text(out, body)
+
+
+def _read(path: Path, load):
+    """``load(path)``, a damaged archive (truncated, not a zip) as a one-line GaitError."""
+    try:
+        return load(path)
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise GaitError(f"{path}: damaged or not a gaitpredict file ({type(exc).__name__}: {exc})") from None
+
+
+def _robustness_cycles(path: Path) -> np.ndarray:
+    """(n x 101 x 29) gait cycles of ``robustness_cycles.npz``."""
+    with np.load(path, allow_pickle=False) as z:
+        cycles = z["cycles"]
+    if cycles.ndim != 3 or cycles.shape[1:] != (101, 29):
+        raise GaitError(f"{path}: cycles of shape {cycles.shape}, expected (n, 101, 29)")
+    return cycles
 
 
 def _ordinal(n: int) -> str:

@@ -41,11 +41,7 @@ def plot_cycles(cycles, path: str | Path, *, title: str = "Gait cycles") -> Path
     axes.flat[0].legend(fontsize=6, ncol=2)
     fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, tight=False)
 
 
 #: Coordinates of Figure 1 beyond the modification space: the main sagittal joints.
@@ -53,12 +49,19 @@ MAIN_COORDINATES = ("pelvis_tilt", "hip_flexion_r", "hip_flexion_l", "knee_angle
                     "ankle_angle_l")
 
 
-def _save(fig, path) -> Path:
+def _save(fig, path, *, tight: bool = True) -> Path:
+    """Write the figure atomically (its format from the extension) and close it."""
+    from gaitpredict.rundir import atomic_path
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if tight:
+        fig.tight_layout()
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -57,21 +57,24 @@ def write_video(frames: np.ndarray, path: str | Path, fps: int = 30) -> Path:
     """mp4 (H.264), webm (VP9) or gif by extension."""
     import imageio.v3 as iio
 
+    from gaitpredict.rundir import atomic_path
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     ext = path.suffix.lower()
-    if ext == ".gif":
-        iio.imwrite(path, frames[:, ::2, ::2], duration=1000 / fps * 2, loop=0, extension=".gif")
-    elif ext in (".mp4", ".webm"):
-        import imageio
-
-        codec, params = ("libx264", []) if ext == ".mp4" else ("libvpx-vp9", ["-crf", "32", "-b:v", "0"])
-        with imageio.get_writer(path, fps=fps, codec=codec, macro_block_size=8, ffmpeg_params=params,
-                                ffmpeg_log_level="error") as w:
-            for f in frames:
-                w.append_data(f)
-    else:
+    if ext not in (".gif", ".mp4", ".webm"):
         raise GaitError(f"{path}: video format must be .mp4, .webm or .gif")
+    with atomic_path(path) as tmp:
+        if ext == ".gif":
+            iio.imwrite(tmp, frames[:, ::2, ::2], duration=1000 / fps * 2, loop=0, extension=".gif")
+        else:
+            import imageio
+
+            codec, params = ("libx264", []) if ext == ".mp4" else ("libvpx-vp9", ["-crf", "32", "-b:v", "0"])
+            with imageio.get_writer(tmp, fps=fps, codec=codec, macro_block_size=8, ffmpeg_params=params,
+                                    ffmpeg_log_level="error") as w:
+                for f in frames:
+                    w.append_data(f)
     return path
 
 
