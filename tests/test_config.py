@@ -7,6 +7,7 @@ import math
 import pytest
 
 from gaitpredict import config as config_util
+from gaitpredict.curves.fit import FitConfig
 from gaitpredict.errors import ConfigError
 from gaitpredict.policy.ppo import PPOConfig
 from gaitpredict.predict import objective as O
@@ -48,6 +49,10 @@ DOCUMENTED = {  # 0 == 0.0 and -1 == -1.0 as keys: one entry covers both
     ("PPOConfig", "log_std_final", 0): "noise std 1", ("PPOConfig", "log_std_final", -1): "noise std 0.37",
     ("PPOConfig", "init_from", ""): "'' trains from scratch",
     ("PPOConfig", "init_from", "wrong"): "a path, checked before any work (load_networks)",
+    **{("FitConfig", w, 0): "a penalty weight of 0 drops the penalty"
+       for w in ("w_spacing", "w_mean_weight", "w_min_weight")},
+    ("FitConfig", "min_gap_fraction", 0): "no spacing penalty",
+    ("FitConfig", "seed", 0): "seed 0 is a seed like any other",
 }
 
 
@@ -71,7 +76,7 @@ def _values(current):
 
 def _cases():
     seen = set()
-    for root in (PredictConfig(), PPOConfig()):
+    for root in (PredictConfig(), PPOConfig(), FitConfig()):
         for cfg in _sections(root, []):
             for f in dataclasses.fields(cfg):
                 if dataclasses.is_dataclass(getattr(cfg, f.name)) or (type(cfg).__name__, f.name) in seen:
@@ -87,7 +92,7 @@ CASES = list(_cases())
 def test_the_walk_covers_every_config_class():
     names = {type(c).__name__ for c, _, _ in CASES}
     assert names == {"PredictConfig", "ScenarioConfig", "SimConfig", "ModelConfig", "ObjectiveConfig", "Term",
-                     "PPOConfig", "EnvConfig", "RewardConfig"}
+                     "PPOConfig", "EnvConfig", "RewardConfig", "FitConfig"}
 
 
 @pytest.mark.parametrize("cfg,name,bad", CASES, ids=[f"{type(c).__name__}.{n}={b!r}" for c, n, b in CASES])

@@ -86,6 +86,15 @@ def test_a_policy_with_wrong_shapes_is_refused(tmp_path, capsys):
     _error(["simulate", "--policy", str(tmp_path / "bad.npz")], capsys, "bad.npz: policy layers do not chain")
 
 
+def test_a_policy_of_another_size_is_refused(tmp_path, capsys):
+    from gaitpredict.predict import evaluate as E
+    from gaitpredict.sim.simulator import Simulator
+
+    assert Simulator().obs_size == E.OBS_SIZE
+    NumpyPolicy(np.zeros(10), np.ones(10), (np.zeros((10, 23)),), (np.zeros(23),), {}).save(tmp_path / "small.npz")
+    _error(["simulate", "--policy", str(tmp_path / "small.npz")], capsys, "a policy of 10 observations and 23 actions")
+
+
 def test_workers_above_the_cores_are_capped_with_a_note(capsys):
     from gaitpredict.parallel.executors import make_executor
 

@@ -70,6 +70,26 @@ def test_crafted_checkpoint_in_a_run_is_refused_on_resume(tmp_path, capsys):
     assert "checkpoint.pt" in _one_line_error(capsys)
 
 
+def test_an_earlier_versions_checkpoint_can_start_a_run_but_not_run_code(tmp_path):
+    """Earlier checkpoints held numpy arrays: init_from admits exactly those (torch's allow-list),
+    so the documented fine-tune chains still start from them; code is still refused."""
+    cfg = PPOConfig(task="toy", total_steps=256, n_workers=1, envs_per_worker=4, rollout_steps=64, minibatch=128,
+                    hidden=(8,))
+    base = Trainer(cfg, tmp_path / "base", progress=False)
+    old = {"actor": base.actor.state_dict(), "critic": base.critic.state_dict(), "log_std": base.log_std.data,
+           "norm": (np.full(4, 0.5), np.full(4, 2.0), 123.0), "steps": 5, "iteration": 1, "wall_s": 1.0,
+           "rng": np.random.default_rng(1).bit_generator.state, "torch_rng": torch.get_rng_state()}
+    torch.save(old, tmp_path / "old.pt")
+    warm = Trainer(cfg, tmp_path / "warm", progress=False)
+    warm.load_networks(tmp_path / "old.pt")
+    assert warm.norm.count == 123.0 and np.array_equal(warm.norm.var, np.full(4, 2.0))
+    marker = tmp_path / "ran"
+    torch.save({"norm": (np.zeros(4), _Crafted(marker))}, tmp_path / "evil.pt")
+    with pytest.raises(GaitError, match="refused by the weights-only loader"):
+        warm.load_networks(tmp_path / "evil.pt")
+    assert not marker.exists()
+
+
 def test_checkpoint_holds_only_tensors_and_plain_containers(tmp_path):
     cfg = PPOConfig(task="toy", total_steps=512, n_workers=1, envs_per_worker=4, rollout_steps=64, minibatch=128,
                     hidden=(8,))

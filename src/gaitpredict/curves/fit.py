@@ -15,11 +15,15 @@ from dataclasses import dataclass
 import cma
 import numpy as np
 
+from gaitpredict.config import FRACTION, NON_NEGATIVE, POSITIVE, at_least, between, checked
 from gaitpredict.curves import nurbs
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.data.artefacts import GaitCycle
 
 
+@checked(n_control=at_least(4), w_residual=POSITIVE, w_spacing=NON_NEGATIVE, min_gap_fraction=FRACTION,
+         w_mean_weight=NON_NEGATIVE, w_min_weight=NON_NEGATIVE, min_weight=between(0.0, 1.0, low_open=True),
+         sigma0=POSITIVE, max_evaluations=at_least(1), seed=at_least(0))
 @dataclass(frozen=True)
 class FitConfig:
     """Weights and budget of the placement search."""

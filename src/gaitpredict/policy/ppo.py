@@ -437,24 +437,31 @@ class Trainer:
         policy = self.export()
         save_npz(self.run_dir / "policy.npz", **policy.arrays())
 
-    def _read_checkpoint(self, path: Path) -> dict:
+    def _read_checkpoint(self, path: Path, *, numpy_arrays: bool = False) -> dict:
         """A checkpoint's contents, loaded with ``weights_only=True`` (tensors and plain containers
-        only: anything else, such as code, is refused); a bad file is a one-line GaitError."""
+        only: anything else, such as code, is refused); a bad file is a one-line GaitError.
+        ``numpy_arrays`` also admits plain float numpy arrays (what checkpoints of earlier versions
+        hold), by torch's allow-list of exactly the numpy classes that rebuild an array."""
+        import contextlib
         import pickle
         import zipfile
 
         from gaitpredict.errors import GaitError
 
+        arrays = [np.ndarray, np.dtype, np.dtypes.Float64DType, np.dtypes.Float32DType, np.dtypes.Int64DType,
+                  np._core.multiarray._reconstruct]
         try:
-            s = self.torch.load(path, weights_only=True)
+            with self.torch.serialization.safe_globals(arrays) if numpy_arrays else contextlib.nullcontext():
+                s = self.torch.load(path, weights_only=True)
         except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, TypeError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise GaitError(f"{path}: not a gaitpredict checkpoint, refused by the weights-only loader "
                             f"({first[:160]})") from None
         except OSError as exc:
             raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
-        if not isinstance(s, dict) or s.get("format") != "gaitpredict-ppo-2":
-            raise GaitError(f"{path}: not a gaitpredict checkpoint (format gaitpredict-ppo-2 expected)")
+        if not isinstance(s, dict) or (s.get("format") != "gaitpredict-ppo-2" and not numpy_arrays):
+            raise GaitError(f"{path}: not a gaitpredict checkpoint of this version (format gaitpredict-ppo-2 expected; "
+                            "an earlier run can be continued with --set init_from=RUN/checkpoint.pt)")
         return s
 
     def load_checkpoint(self) -> tuple[list[dict] | None, dict]:
@@ -505,12 +512,16 @@ class Trainer:
             self.norm.mean, self.norm.var = policy.obs_mean.copy(), (policy.obs_std - 1e-6) ** 2
             self.norm.count = float(policy.meta.get("samples", 1e6))
             return
-        s = self._read_checkpoint(path)
+        s = self._read_checkpoint(path, numpy_arrays=True)
         try:
             self.actor.load_state_dict(s["actor"])
             self.critic.load_state_dict(s["critic"])
-            mean, var = s["norm"]["mean"].numpy().copy(), s["norm"]["var"].numpy().copy()
-            count = float(s["norm"]["count"])
+            if isinstance(s["norm"], dict):
+                mean, var = s["norm"]["mean"].numpy().copy(), s["norm"]["var"].numpy().copy()
+                count = float(s["norm"]["count"])
+            else:  # (mean, var, count) as numpy arrays: a checkpoint of an earlier version
+                mean, var, count = (np.array(s["norm"][0], dtype=np.float64), np.array(s["norm"][1], dtype=np.float64),
+                                    float(s["norm"][2]))
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
             raise GaitError(f"{path}: cannot start from this checkpoint ({str(exc).splitlines()[0][:200]})") from None
         if mean.shape != self.norm.mean.shape:

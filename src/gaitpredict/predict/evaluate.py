@@ -49,8 +49,18 @@ def load_reference(ref: str) -> CurveSet:
     raise GaitError(f"reference {ref!r}: not a library cycle (C0-1..C0-11) nor a CurveSet .npz")
 
 
+#: The simulator's observation and action sizes (``Simulator.obs_size``, the 23 actuated joints).
+OBS_SIZE, ACTION_SIZE = 85, 23
+
+
 def load_policy(spec: str) -> NumpyPolicy:
-    return shipped_policy() if spec == "shipped" else NumpyPolicy.load(spec)
+    """"shipped" or a policy .npz, checked to fit the simulator (a one-line GaitError if not)."""
+    policy = shipped_policy() if spec == "shipped" else NumpyPolicy.load(spec)
+    n_in, n_out = policy.obs_mean.shape[0], policy.biases[-1].shape[0]
+    if (n_in, n_out) != (OBS_SIZE, ACTION_SIZE):
+        raise GaitError(f"{spec}: a policy of {n_in} observations and {n_out} actions; the simulator has "
+                        f"{OBS_SIZE} and {ACTION_SIZE}")
+    return policy
 
 
 def space_of(cfg: ScenarioConfig) -> ModificationSpace:
