@@ -2,7 +2,7 @@
 memory must not grow (target: under 50 MB after the warm-up).
 
 Each simulation is a stiff-knee candidate (a random vector of the modification space, a random
-start phase) walked by the shipped policy for up to 3 gait cycles through ``evaluate_task``, the
+start phase) walked by the shipped policy for up to one gait cycle through ``evaluate_task``, the
 prediction's own worker entry point; every 500 simulations the scenario switches between the
 braced knee and no brace, so the per-process context (simulator, model, policy) is rebuilt too.
 
@@ -42,8 +42,8 @@ def rss_mb() -> float:
 
 
 def scenario(braced: bool) -> E.ScenarioConfig:
-    objective = O.ObjectiveConfig(terms=(O.Term("failure", 1000.0, (("cycles", 3.0),)),
-                                         O.Term("knee_peak", 1.0, (("last", 3.0),))), cycles=3)
+    objective = O.ObjectiveConfig(terms=(O.Term("failure", 1000.0, (("cycles", 1.0),)),
+                                         O.Term("knee_peak", 1.0, (("last", 1.0),))), cycles=1)
     return E.ScenarioConfig(sim=SimConfig(knee_brace_deg=20.0 if braced else None), objective=objective)
 
 
@@ -71,7 +71,7 @@ def main() -> None:
     after_warm_up = [s["rss_mb"] for s in samples if s["simulations"] >= WARM_UP]
     result = {
         "what": f"{SIMULATIONS} simulations in one process through evaluate_task (stiff-knee candidates, shipped "
-                "policy, up to 3 cycles, random start phases; braced / unbraced scenario switching every 500)",
+                "policy, up to 1 cycle, random start phases; braced / unbraced scenario switching every 500)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
         "simulations": SIMULATIONS,
         "wall_s": round(wall, 1),

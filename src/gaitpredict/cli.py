@@ -225,7 +225,9 @@ def cmd_train(args) -> int:
             if item.split("=", 1)[0].strip() not in RESUMABLE:
                 raise GaitError(f"--resume with --set {item}: only {', '.join(RESUMABLE)} can change in a "
                                 "running training; start a new run (--set init_from=RUN/checkpoint.pt) for anything else")
-        recorded = _read_json(info)
+        from gaitpredict.rundir import read_json
+
+        recorded = read_json(info)
         try:
             cfg = config_util.from_dict(PPOConfig, recorded["config"])
         except (KeyError, TypeError) as exc:
@@ -246,16 +248,6 @@ def cmd_train(args) -> int:
     Trainer(cfg, run_dir).train(resume=bool(args.resume))
     print(f"policy: {run_dir / 'policy.npz'}")
     return 0
-
-
-def _read_json(path: Path):
-    """A JSON file, or a one-line GaitError naming it."""
-    try:
-        return json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GaitError(f"{path}: not valid JSON ({exc})") from None
 
 
 def cmd_evaluate_policy(args) -> int:

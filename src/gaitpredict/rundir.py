@@ -72,6 +72,17 @@ def save_npz(path: str | Path, *, compressed: bool = True, **arrays) -> Path:
     return Path(path)
 
 
+def read_json(path: str | Path):
+    """A JSON file's contents; unreadable or invalid JSON is a one-line GaitError naming it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except OSError as exc:
+        raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise GaitError(f"{path}: not valid JSON ({exc})") from None
+
+
 def check_writable(run_dir: str | Path) -> Path:
     """Create ``run_dir`` if needed and prove a file can be written there, before any work."""
     run_dir = Path(run_dir)

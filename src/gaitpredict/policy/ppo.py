@@ -557,7 +557,8 @@ class Trainer:
         mean, inv_std = self.norm.mean.copy(), 1.0 / self.norm.std
         seeds = self.rng.integers(2**63, size=len(envs.remotes))
         out = envs.collect(self.cfg.rollout_steps, mean, inv_std, std, _numpy_layers(self.actor), seeds, snapshot=True)
-        if not (np.isfinite(out.raw_obs).all() and np.isfinite(out.rew).all()):
+        if not (np.isfinite(out.raw_obs).all() and np.isfinite(out.rew).all() and np.isfinite(out.last_obs).all()
+                and all(np.isfinite(o).all() for o in out.truncated_obs)):
             self._diverged("the environments returned non-finite observations or rewards")
         self.norm.update(out.raw_obs.reshape(-1, out.raw_obs.shape[-1]))
         return out

@@ -143,12 +143,9 @@ def load_json(path: Path):
     path = Path(path)
     if not path.is_file():
         raise GaitError(f"{path}: missing (has the run finished?)")
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GaitError(f"{path}: not valid JSON ({exc})") from None
-    except OSError as exc:
-        raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    from gaitpredict.rundir import read_json
+
+    return read_json(path)
 
 
 def save_json(path: Path, data) -> None:
