@@ -184,3 +184,15 @@ def test_kill_and_resume_reproduces_an_unbroken_run(tmp_path):
     ra, rb = ([r.split(",")[:2] + r.split(",")[4:12] for r in (d / "metrics.csv").read_text().splitlines()]
               for d in (killed, whole))
     assert ra == rb and [r[1] for r in ra[1:]] == [str(i) for i in range(1, 21)]
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again_with_a_note(tmp_path, capsys):
+    cfg = PPOConfig(task="toy", total_steps=512, n_workers=1, envs_per_worker=4, rollout_steps=64, minibatch=128,
+                    hidden=(8,))
+    run = tmp_path / "run"
+    Trainer(cfg, run, progress=False).write_run_info()
+    (run / "metrics.csv").write_text("steps,iteration\n256,1\n")  # a row written, its checkpoint not
+    assert main(["train", "--resume", str(run)]) == 0
+    assert "has no checkpoint yet (stopped in its first iteration): training from the start" in capsys.readouterr().err
+    rows = (run / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("steps,iteration,wall_s") and [r.split(",")[1] for r in rows[1:]] == ["1", "2"]

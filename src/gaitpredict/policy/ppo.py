@@ -592,7 +592,8 @@ class Trainer:
 
         torch, cfg = self.torch, self.cfg
         snapshots, episodes = None, {"return": [], "length_s": [], "cycles": []}  # the last 100 ended episodes
-        if resume and self.checkpoint_path.is_file():
+        resumed = resume and self.checkpoint_path.is_file()
+        if resumed:
             snapshots, episodes = self.load_checkpoint()
             self.write_run_info()  # records what --set changed (stopping rules, speed)
         else:
@@ -605,9 +606,9 @@ class Trainer:
                 self.load_networks(SHIPPED if cfg.init_from == "shipped" else Path(cfg.init_from))
             self.write_run_info()
         metrics_path = self.run_dir / "metrics.csv"
-        if resume:  # rows of iterations after the checkpoint are done again
+        if resumed:  # rows of iterations after the checkpoint are done again
             truncate_lines(metrics_path, 1 + self.iteration)
-        if not resume or not metrics_path.is_file() or not metrics_path.stat().st_size:
+        if not resumed or not metrics_path.is_file() or not metrics_path.stat().st_size:
             write_text(metrics_path, ",".join([
                 "steps", "iteration", "wall_s", "steps_per_s", "charts/episode_return", "charts/episode_length_s",
                 "charts/episode_cycles", "losses/policy", "losses/value", "losses/approx_kl", "losses/clipfrac", "log_std",
