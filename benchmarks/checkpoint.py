@@ -72,7 +72,7 @@ def main() -> None:
     save_s = statistics.median(times)
     result = {
         "what": "save_checkpoint of the default training (checkpoint.pt with 2 x 16 environments' 10 s episodes of "
-                "actions, then policy.npz; each written atomically with fsync), its load, and the replay of one "
+                "actions, then policy.npz; each written atomically, without fsync), its load, and the replay of one "
                 f"worker's {cfg.envs_per_worker} environments over {steps} control steps on resume",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__},
         "repeats": REPEATS,

@@ -24,10 +24,12 @@ _FILE_MODE = 0o666 & ~_UMASK
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | Path):
+def atomic_path(path: str | Path, *, durable: bool = True):
     """A temporary path beside ``path`` (same suffix, so writers that go by the extension pick the
     same format) that replaces ``path`` when the block ends without an exception; removed on one.
-    A write error (a full disk, a read-only folder) becomes a one-line ``GaitError``."""
+    A write error (a full disk, a read-only folder) becomes a one-line ``GaitError``.
+    ``durable``: flush the file to the disk before the rename (a power cut, not only a kill, then
+    leaves the old or the new file); without, the rename alone protects against kills."""
     path = Path(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
@@ -37,8 +39,9 @@ def atomic_path(path: str | Path):
     tmp = Path(tmp)
     try:
         yield tmp
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
+        if durable:
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
         os.chmod(tmp, _FILE_MODE)
         os.replace(tmp, path)
     except OSError as exc:
@@ -63,11 +66,11 @@ def write_json(path: str | Path, data) -> Path:
     return write_text(path, json.dumps(data, indent=1, default=float))
 
 
-def save_npz(path: str | Path, *, compressed: bool = True, **arrays) -> Path:
+def save_npz(path: str | Path, *, compressed: bool = True, durable: bool = True, **arrays) -> Path:
     """``numpy.savez[_compressed]`` to exactly ``path``, atomically."""
     import numpy as np
 
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+    with atomic_path(path, durable=durable) as tmp, open(tmp, "wb") as f:
         (np.savez_compressed if compressed else np.savez)(f, **arrays)
     return Path(path)
 

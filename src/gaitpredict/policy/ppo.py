@@ -432,10 +432,12 @@ class Trainer:
                  "workers": None if snapshots is None else [
                      {"starts": s["starts"], "obs": tensor(s["obs"]), "ep_return": tensor(s["ep_return"]),
                       "actions": [tensor(a) for a in s["actions"]]} for s in snapshots]}
-        with atomic_path(self.checkpoint_path) as tmp:
+        # Not flushed to the disk (an fsync costs up to a second on a busy disk, every iteration): a
+        # kill leaves the previous complete files; only a power cut could lose the last ones.
+        with atomic_path(self.checkpoint_path, durable=False) as tmp:
             t.save(state, tmp)
-        policy = self.export()
-        save_npz(self.run_dir / "policy.npz", **policy.arrays())
+        policy = self.export()  # uncompressed: float weights barely compress, and it is 5x faster
+        save_npz(self.run_dir / "policy.npz", compressed=False, durable=False, **policy.arrays())
 
     def _read_checkpoint(self, path: Path, *, numpy_arrays: bool = False) -> dict:
         """A checkpoint's contents, loaded with ``weights_only=True`` (tensors and plain containers
