@@ -26,12 +26,17 @@ import gymnasium as gym
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.config import FRACTION, NON_NEGATIVE, POSITIVE, at_least, between, checked, ordered_pair
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
 from gaitpredict.sim import realism
 from gaitpredict.sim.simulator import Condition, SimConfig, Simulator
 
 
+@checked(episode_s=POSITIVE, variation_share=FRACTION, offset_count=ordered_pair(NON_NEGATIVE), offset_deg=NON_NEGATIVE,
+         offset_m=NON_NEGATIVE, stop_count=ordered_pair(NON_NEGATIVE), stop_cut=ordered_pair(FRACTION),
+         weak_count=ordered_pair(NON_NEGATIVE), weak_scale=ordered_pair(between(0.0, 1.0, low_open=True)),
+         mass_count=ordered_pair(NON_NEGATIVE), mass_scale=ordered_pair(POSITIVE), min_varied=at_least(0))
 @dataclass(frozen=True)
 class EnvConfig:
     """Episode settings."""

@@ -9,14 +9,18 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict import config as config_util
+from gaitpredict.config import Rule, between, checked, one_of
 from gaitpredict.curves.curveset import CurveSet, default_library
-from gaitpredict.curves.modification import ModificationSpace, knee_clip_offsets, preset
+from gaitpredict.curves.modification import PRESETS, ModificationSpace, knee_clip_offsets, preset
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
 from gaitpredict.sim.simulator import Rollout, SimConfig, Simulator
 
+_NAMED = Rule("a name or a path", lambda s: s.strip() != "")
 
+
+@checked(reference=_NAMED, policy=_NAMED, preset=one_of(*PRESETS), start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True)
 class ScenarioConfig:
     """What is simulated: the reference cycle, the policy, the modification space, the objective.
@@ -45,8 +49,18 @@ def load_reference(ref: str) -> CurveSet:
     raise GaitError(f"reference {ref!r}: not a library cycle (C0-1..C0-11) nor a CurveSet .npz")
 
 
+#: The simulator's observation and action sizes (``Simulator.obs_size``, the 23 actuated joints).
+OBS_SIZE, ACTION_SIZE = 85, 23
+
+
 def load_policy(spec: str) -> NumpyPolicy:
-    return shipped_policy() if spec == "shipped" else NumpyPolicy.load(spec)
+    """"shipped" or a policy .npz, checked to fit the simulator (a one-line GaitError if not)."""
+    policy = shipped_policy() if spec == "shipped" else NumpyPolicy.load(spec)
+    n_in, n_out = policy.obs_mean.shape[0], policy.biases[-1].shape[0]
+    if (n_in, n_out) != (OBS_SIZE, ACTION_SIZE):
+        raise GaitError(f"{spec}: a policy of {n_in} observations and {n_out} actions; the simulator has "
+                        f"{OBS_SIZE} and {ACTION_SIZE}")
+    return policy
 
 
 def space_of(cfg: ScenarioConfig) -> ModificationSpace:
@@ -129,13 +143,12 @@ def load_json(path: Path):
     path = Path(path)
     if not path.is_file():
         raise GaitError(f"{path}: missing (has the run finished?)")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise GaitError(f"{path}: not valid JSON ({exc})") from None
+    from gaitpredict.rundir import read_json
+
+    return read_json(path)
 
 
 def save_json(path: Path, data) -> None:
-    tmp = Path(path).with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=float))
-    tmp.replace(path)
+    from gaitpredict.rundir import write_json
+
+    write_json(path, data)

@@ -10,18 +10,23 @@ New terms register in ``TERMS`` without touching the optimiser.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.config import NON_NEGATIVE, Rule, at_least, checked
 from gaitpredict.errors import ConfigError
 from gaitpredict.sim.simulator import Rollout, heading_yaw
 
 
+@checked(name=Rule("a known term (objective.TERMS: failure, knee_peak, heading, joint_range, speed)",
+                   lambda n: n in TERMS), weight=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Term:
-    """One weighted objective term; ``params`` are the term function's keyword arguments."""
+    """One weighted objective term; ``params`` are the term function's keyword arguments
+    (weight 0: the term is reported, not counted)."""
 
     name: str
     weight: float
@@ -104,6 +109,11 @@ TERMS = {"failure": failure, "knee_peak": knee_peak, "heading": heading, "joint_
          "flight": flight, "grf_peak": grf_peak}
 
 
+#: Term parameters that count gait cycles: at least one.
+_CYCLE_COUNTS = ("cycles", "last")
+
+
+@checked(cycles=at_least(1))
 @dataclass(frozen=True)
 class ObjectiveConfig:
     """The weighted terms (defaults: the paper's stiff-knee objective)."""
@@ -119,6 +129,12 @@ class ObjectiveConfig:
         for t in self.terms:
             if t.name not in TERMS:
                 raise ConfigError(f"objective: unknown term {t.name!r}; terms: {', '.join(TERMS)}")
+            known = [p for p in inspect.signature(TERMS[t.name]).parameters if p != "r"]
+            for key, value in t.params:
+                if key not in known:
+                    raise ConfigError(f"objective term {t.name}: unknown parameter {key!r}; parameters: {', '.join(known)}")
+                if key in _CYCLE_COUNTS and value < 1:
+                    raise ConfigError(f"objective term {t.name}: {key} expected at least 1, found {value!r}")
 
 
 def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.rundir import write_text
 
 
 def storage_table(coordinates: np.ndarray) -> np.ndarray:
@@ -37,10 +38,7 @@ def _write_storage(path: str | Path, name: str, columns: tuple[str, ...], time_s
     for t, row in zip(time_s, table):
         lines.append("\t".join(repr(float(v)) for v in (t, *row)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def write_mot(path: str | Path, time_s: np.ndarray, coordinates: np.ndarray, *, name: str = "gaitpredict") -> Path:
@@ -93,10 +91,7 @@ def write_external_loads(path: str | Path, grf_file: str) -> Path:
 """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    return write_text(path, text)
 
 
 def write_opensim(out_dir: str | Path, rollout, *, stem: str = "simulation") -> dict[str, Path]:
@@ -116,5 +111,4 @@ def write_csv(path: str | Path, time_s: np.ndarray, coordinates: np.ndarray) -> 
     for t, row in zip(time_s, table):
         lines.append(",".join(repr(float(v)) for v in (t, *row)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
