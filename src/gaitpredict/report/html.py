@@ -47,10 +47,11 @@ def _table(rows: list[dict], fmt: str = "{:.2f}") -> str:
 
 
 def measured_grf() -> np.ndarray | None:
-    path = Path(__file__).parents[1] / "curves" / "library" / "grf_vertical_bw.npz"
+    """The measured right-foot vertical GRF of every C0 cycle (body weights), for the GRF plot."""
+    path = realism.MEASURED_GRF_FILE
     if not path.is_file():
         return None
-    with np.load(path) as z:
+    with np.load(path, allow_pickle=False) as z:
         return z["grf"]
 
 

@@ -37,16 +37,16 @@ SAMPLES = 101
 LIMITS = {"flight_pct": ("max", 0.5), "double_support_pct": ("range", (15.0, 30.0)), "grf_p95_bw": ("max", 1.6),
           "grf_corr_r": ("min", 0.9), "onsets_r": ("max", 1), "onsets_l": ("max", 1),
           "joint_rms_mean_deg": ("max", 3.0), "joint_rms_max_deg": ("max", 6.0)}
-_GRF_FILE = Path(__file__).parents[1] / "curves" / "library" / "grf_vertical_bw.npz"
+MEASURED_GRF_FILE = Path(__file__).parents[1] / "curves" / "library" / "grf_vertical_bw.npz"
 
 
 @lru_cache(maxsize=1)
 def measured_grf_bw() -> np.ndarray | None:
     """Mean measured right-foot vertical GRF over the C0 cycles (SAMPLES,), body weights; None
     when the library has none."""
-    if not _GRF_FILE.is_file():
+    if not MEASURED_GRF_FILE.is_file():
         return None
-    with np.load(_GRF_FILE, allow_pickle=False) as z:
+    with np.load(MEASURED_GRF_FILE, allow_pickle=False) as z:
         g = np.asarray(z["grf"], dtype=float)
     return _resample(g.mean(axis=0))
 
