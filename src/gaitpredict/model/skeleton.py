@@ -76,9 +76,9 @@ class ModelConfig:
     friction: float = 1.0
     foot_sphere_radius_m: float = 0.025
     #: Foot-floor contact softness (MuJoCo solref: time constant s, damping ratio; solimp width m),
-    #: on the foot spheres and the floor alike. Softer and overdamped rather than MuJoCo's 0.02 / 1:
-    #: with the shipped policy's first stage it gave fewer contact onsets per stride (5 vs 7) and
-    #: lower force peaks (2.6 vs 3.2 BW) than 0.01 / 1 (docs/policy.md).
+    #: on the foot spheres and the floor alike. Softer and overdamped than the earlier 0.01 / 1: with
+    #: an early checkpoint of the shipped policy's second stage it gave fewer contact onsets per
+    #: stride (5 vs 7) and lower force peaks (2.6 vs 3.2 BW) (docs/simulator.md).
     foot_solref_s: float = 0.025
     foot_dampratio: float = 1.5
     foot_solimp_width_m: float = 0.001

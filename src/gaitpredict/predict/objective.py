@@ -98,7 +98,8 @@ def flight(r: Rollout, *, threshold_n: float = 20.0, last: float = 10.0, toleran
 
 def grf_peak(r: Rollout, *, body_weight_n: float = 608.2, limit_bw: float = 1.6, last: float = 10.0) -> float:
     """95th percentile of either foot's vertical GRF over the last ``last`` cycles beyond
-    ``limit_bw`` body weights, at least 0 (landings that hit the ground too hard)."""
+    ``limit_bw`` body weights, at least 0 (landings that hit the ground too hard). The default
+    ``body_weight_n`` is the built-in subject's (62 kg); another subject's scenario sets its own."""
     g = _last_cycles_grf(r, last)
     if g.shape[0] == 0:
         return 0.0

@@ -364,7 +364,7 @@ class PredictionRun:
             "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None,
             "robust_phases": self.cfg.robust_phases,
             "realism": realism.summary(rollout, ctx.reference, threshold_n=scen.sim.contact_threshold_n,
-                                       skip=max(rollout.cycles_completed - 10, 0)),
+                                       skip=max(rollout.cycles_completed - 10, 0), model=ctx.sim.model),
         }
         write_json(self.run_dir / "prediction.json", pred)
         if not reproduced:

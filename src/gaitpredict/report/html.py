@@ -101,7 +101,8 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
         figures.append((plots.plot_grf(sim_bw, measured_grf(), fig_dir / "grf.png"),
                         "Vertical ground reaction force over the gait cycle: simulated vs measured (C0, right foot)"))
     real = pred.get("realism") or realism.summary(rollout, reference, threshold_n=cfg.scenario.sim.contact_threshold_n,
-                                                  skip=max(rollout.cycles_completed - 10, 0))
+                                                  skip=max(rollout.cycles_completed - 10, 0),
+                                                  model=skeleton.load_model(cfg.scenario.sim.model))
     real_rows = realism_rows(real)
     if SHIPPED_TRAINING_CURVE.is_file() and cfg.scenario.policy == "shipped":
         figures.append((SHIPPED_TRAINING_CURVE, "Training curves of the shipped policy"))
