@@ -63,7 +63,7 @@ def main() -> None:
     if args.prediction_run:
         pred = json.loads((Path(args.prediction_run) / "prediction.json").read_text())
         result["full_prediction"] = {k: pred[k] for k in ("search_wall_s", "generations", "evaluations", "objective",
-                                                         "cycles_completed", "knee_peak_last10_deg", "parameters")}
+                                                         "cycles_completed", "constraints_met", "parameters")}
         result["full_prediction"]["run"] = str(args.prediction_run)
         result["targets"] = {"full_prediction_wall_s_max": 900}
     OUT.parent.mkdir(parents=True, exist_ok=True)

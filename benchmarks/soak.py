@@ -42,15 +42,14 @@ def rss_mb() -> float:
 
 
 def scenario(braced: bool) -> E.ScenarioConfig:
-    objective = O.ObjectiveConfig(terms=(O.Term("failure", 1000.0, (("cycles", 1.0),)),
-                                         O.Term("knee_peak", 1.0, (("last", 1.0),))), cycles=1)
-    return E.ScenarioConfig(sim=SimConfig(knee_brace_deg=20.0 if braced else None), objective=objective)
+    objective = O.ObjectiveConfig(cycles=1, scored_cycles=1)
+    return E.ScenarioConfig(objective=objective) if braced else E.ScenarioConfig(sim=SimConfig(), objective=objective)
 
 
 def main() -> None:
     rng = np.random.default_rng(18)
     scenarios = [scenario(True), scenario(False)]
-    lo, hi = E.space_of(scenarios[0]).bounds()
+    lo, hi = scenarios[0].space.bounds()
     samples, outcomes = [], {}
     t0 = time.perf_counter()
     base = None

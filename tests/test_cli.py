@@ -32,9 +32,9 @@ def test_simulate_video(tmp_path, capsys):
     (["simulate", "--set", "control_substep=4"], "did you mean 'control_substeps'"),
     (["simulate", "--set", "max_correction_rad=abc"], "expected float"),
     (["simulate", "--cycle", "12"], "expected 1..11"),
-    (["predict", "--set", "scenario.reference=C0-99", "--executor", "serial"], "not a library cycle"),
+    (["predict", "--set", "reference=C0-99", "--executor", "serial"], "not a library cycle"),
     (["predict", "--resume", "/nonexistent/run"], "not a prediction run"),
-    (["predict", "--resume", "/nonexistent/run", "--set", "scenario.reference=C0-2"], "only max_generations"),
+    (["predict", "--resume", "/nonexistent/run", "--set", "reference=C0-2"], "only max_generations"),
     (["evaluate-policy", "/nonexistent.npz"], "cannot read policy"),
     (["train", "--resume", "/nonexistent"], "not a training run"),
 ])

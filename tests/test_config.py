@@ -12,11 +12,12 @@ from gaitpredict.errors import ConfigError
 from gaitpredict.policy.ppo import PPOConfig
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.run import PredictConfig
+from gaitpredict.scenarios import files
+from gaitpredict.sim.condition import AddedMass, ConditionConfig, JointLock, JointStop, Sole, TorqueLimit
 
 BAD = (math.nan, math.inf, -math.inf, -1, 0, -1.0, 0.0, "wrong", None)
 
-#: (class, field, value) accepted, each with its documented meaning.
-DOCUMENTED = {  # 0 == 0.0 and -1 == -1.0 as keys: one entry covers both
+_PREDICT = {
     ("PredictConfig", "seed", 0): "seed 0 is a seed like any other",
     ("PredictConfig", "popsize", 0): "0 = pycma's default 4 + 3 ln(n)",
     ("PredictConfig", "max_minutes", 0): "0 = no wall-clock budget",
@@ -27,11 +28,44 @@ DOCUMENTED = {  # 0 == 0.0 and -1 == -1.0 as keys: one entry covers both
     ("PredictConfig", "workers", 0): "0: all cores",
     ("PredictConfig", "ray_address", ""): "'' starts a local Ray",
     ("PredictConfig", "ray_address", "wrong"): "an address, checked when Ray connects",
+}
+#: (class, field, value) accepted, each with its documented meaning.
+DOCUMENTED = {
+    **_PREDICT,  # 0 == 0.0 and -1 == -1.0 as keys: one entry covers both
     ("ScenarioConfig", "start_phase", 0): "phase 0: right heel strike",
     ("ScenarioConfig", "reference", "wrong"): "a path, checked before any work (load_reference)",
     ("ScenarioConfig", "policy", "wrong"): "a path, checked before any work (load_policy)",
     ("Term", "weight", 0): "weight 0: the term is reported, not counted",
-    ("SimConfig", "knee_brace_deg", None): "none: no brace",
+    ("ScenarioConfig", "name", "wrong"): "a name, free text", ("ScenarioConfig", "title", "wrong"): "free text",
+    ("ModificationSpace", "phase_shift", 0): "false: no phase shifts",
+    ("ConditionConfig", "speed_m_s", None): "none: no speed target",
+    **{("JointStop", k, v): "an angle (deg, the model's sign convention)" for k in ("min_deg", "max_deg") for v in (-1, 0)},
+    ("JointStop", "max_deg", None): "none: that side is free",
+    **{("JointLock", "angle_deg", v): "an angle (deg)" for v in (-1, 0)},
+    ("TorqueLimit", "fraction", 0): "no torque that way (a paralysed muscle group)",
+    ("AddedMass", "position_m", None): "none: at the segment's centre of mass",
+    **{("AddedMass", "position_m", v): "a point of the segment frame (m)" for v in ((-1,) * 3, (0,) * 3)},
+    **{("Sole", k, 0): "no sole" for k in ("right_cm", "left_cm")},
+    **{("Constraint", k, v): "a limit (deg or m)" for k in ("at_most", "at_least") for v in (-1, 0)},
+    **{("Constraint", k, None): "none: the other bound is given" for k in ("at_most", "at_least")},
+    ("Constraint", "tolerance", 0): "no tolerance", ("Constraint", "weight", 0): "reported, not counted",
+    ("Objective", "device_constraints", 0): "false: stops and locks set no constraint",
+    ("Objective", "device_constraint_weight", 0): "device constraints reported, not counted",
+    ("Objective", "lock_tolerance_deg", 0): "a lock's constraint at its exact angle",
+    **{(c, "weight", 0): "weight 0: the term is not scored"
+       for c in ("Heading", "Speed", "GrfSymmetry", "Effort", "Flight", "GrfPeak")},
+    ("Heading", "tolerance_deg_per_cycle", 0): "no tolerance", ("GrfSymmetry", "tolerance_pct", 0): "no tolerance",
+    ("Flight", "tolerance_pct", 0): "no tolerance",
+    **{(c, k, v): "an offset bound (deg or m)" for c in ("SearchCoordinate", "CoordinateBounds") for k in ("low", "high")
+       for v in (-1, 0)},
+    ("Search", "phase_shift", 0): "false: no phase shifts",
+    # the search fields of a scenario mean what PredictConfig's do
+    **{("Search", k, v): m for (c, k, v), m in list(_PREDICT.items()) if c == "PredictConfig" and k not in (
+        "workers", "ray_address")},
+    **{("Scenario", k, "wrong"): "free text" for k in ("name", "title", "description")},
+    ("Scenario", "description", ""): "no description",
+    **{("Scenario", k, "wrong"): "a path, checked before any work" for k in ("reference", "policy")},
+    ("Scenario", "start_phase", 0): "phase 0: right heel strike",
     ("SimConfig", "max_correction_rad", 0): "0: the policy's corrections are cut to nothing",
     ("SimConfig", "min_swing_s", 0): "any lift-off counts before a heel strike",
     ("SimConfig", "min_pelvis_height_m", 0): "no fall by pelvis height",
@@ -78,9 +112,18 @@ def _values(current):
     return BAD
 
 
+def _every_section_scenario():
+    """A scenario with every kind of section filled."""
+    s = files.load("stiff_knee_paper")[0]
+    return dataclasses.replace(s, condition=ConditionConfig(
+        stops=(JointStop("knee_angle_r", min_deg=-20.0, max_deg=5.0),), locks=(JointLock("ankle_angle_l", 0.0),),
+        torque_limits=(TorqueLimit("hip_flexion_r", 0.5),), added_masses=(AddedMass("tibia_r", 1.0, (0.0, -0.2, 0.0)),),
+        sole=Sole(1.0, 0.0), speed_m_s=1.2))
+
+
 def _cases():
     seen = set()
-    for root in (PredictConfig(), PPOConfig(), FitConfig()):
+    for root in (PredictConfig(), PPOConfig(), FitConfig(), _every_section_scenario()):
         for cfg in _sections(root, []):
             for f in dataclasses.fields(cfg):
                 if dataclasses.is_dataclass(getattr(cfg, f.name)) or (type(cfg).__name__, f.name) in seen:
@@ -96,7 +139,10 @@ CASES = list(_cases())
 def test_the_walk_covers_every_config_class():
     names = {type(c).__name__ for c, _, _ in CASES}
     assert names == {"PredictConfig", "ScenarioConfig", "SimConfig", "ModelConfig", "ObjectiveConfig", "Term",
-                     "PPOConfig", "EnvConfig", "RewardConfig", "FitConfig"}
+                     "PPOConfig", "EnvConfig", "RewardConfig", "FitConfig", "ModificationSpace", "CoordinateBounds",
+                     "ConditionConfig", "JointStop", "JointLock", "TorqueLimit", "AddedMass", "Sole", "Scenario",
+                     "Objective", "Constraint", "Heading", "Speed", "GrfSymmetry", "Effort", "Flight", "GrfPeak",
+                     "Search", "SearchCoordinate"}
 
 
 @pytest.mark.parametrize("cfg,name,bad", CASES, ids=[f"{type(c).__name__}.{n}={b!r}" for c, n, b in CASES])
@@ -129,6 +175,13 @@ def test_from_dict_validates_too():
 
 def test_objective_term_parameters_are_checked():
     with pytest.raises(ConfigError, match="unknown parameter 'cycels'"):
-        O.ObjectiveConfig(terms=(O.Term("failure", 1.0, (("cycels", 15.0),)),))
-    with pytest.raises(ConfigError, match="last expected at least 1"):
-        O.ObjectiveConfig(terms=(O.Term("knee_peak", 1.0, (("last", 0.0),)),))
+        O.Term("failure", 1.0, (("cycels", 15.0),))
+    with pytest.raises(ConfigError, match="cycles is the objective's"):
+        O.Term("failure", 1.0, (("cycles", 15.0),))
+    with pytest.raises(ConfigError, match="measure expected one of peak, minimum, range, found 'max'"):
+        O.Term("constraint", 1.0, (("coordinate", "knee_angle_r"), ("measure", "max"), ("bound", "at_most"),
+                                   ("limit", 1.0)))
+    with pytest.raises(ConfigError, match="missing parameter"):
+        O.Term("constraint", 1.0, (("coordinate", "knee_angle_r"),))
+    with pytest.raises(ConfigError, match="the failure term is required"):
+        O.ObjectiveConfig(terms=(O.Term("heading", 1.0),))

@@ -40,16 +40,16 @@ SILENT_NONSENSE_AND_TRACEBACKS = [
     (["simulate", "--set", "model.friction=nan"], "ModelConfig.friction: expected a finite number, found nan"),
     (["simulate", "--set", "model.timestep_s=0"], "ModelConfig.timestep_s: expected a value in (0.0, 0.05]"),
     (["simulate", "--cycles", "0"], "argument --cycles: expected an integer >= 1, found 0"),
-    (["predict", "--set", "robust_phases=-2"], "PredictConfig.robust_phases: expected at least 1, found -2"),
-    (["predict", "--set", "sigma0=-1"], "PredictConfig.sigma0: expected a value in (0.0, 1.0], found -1.0"),
-    (["predict", "--set", "scenario.objective.cycles=-1"], "ObjectiveConfig.cycles: expected at least 1, found -1"),
-    (["predict", "--set", "restarts=foo"], "PredictConfig.restarts: expected one of none, ipop, bipop, found 'foo'"),
-    (["predict", "--set", "max_generations=0"], "PredictConfig.max_generations: expected at least 1, found 0"),
-    (["predict", "--set", "max_minutes=-1"], "PredictConfig.max_minutes: expected at least 0, found -1.0"),
-    (["predict", "--set", "target_objective=nan"], "PredictConfig.target_objective: expected a finite number"),
-    (["predict", "--set", "sigma0=0"], "PredictConfig.sigma0: expected a value in (0.0, 1.0], found 0.0"),
-    (["predict", "--set", "popsize=1"], "PredictConfig.popsize: expected 0 or at least 2, found 1"),
-    (["predict", "--set", "seed=-1"], "PredictConfig.seed: expected at least 0, found -1"),
+    (["predict", "--set", "search.robust_phases=-2"], "Search.robust_phases: expected at least 1, found -2"),
+    (["predict", "--set", "search.sigma0=-1"], "Search.sigma0: expected a value in (0.0, 1.0], found -1.0"),
+    (["predict", "--set", "cycles=-1"], "Scenario.cycles: expected at least 1, found -1"),
+    (["predict", "--set", "search.restarts=foo"], "Search.restarts: expected one of none, ipop, bipop, found 'foo'"),
+    (["predict", "--set", "search.max_generations=0"], "Search.max_generations: expected at least 1, found 0"),
+    (["predict", "--set", "search.max_minutes=-1"], "Search.max_minutes: expected at least 0, found -1.0"),
+    (["predict", "--set", "search.target_objective=nan"], "Search.target_objective: expected a finite number"),
+    (["predict", "--set", "search.sigma0=0"], "Search.sigma0: expected a value in (0.0, 1.0], found 0.0"),
+    (["predict", "--set", "search.popsize=1"], "Search.popsize: expected 0 or at least 2, found 1"),
+    (["predict", "--set", "search.seed=-1"], "Search.seed: expected at least 0, found -1"),
     (["robustness", "RUN", "--n", "-1"], "argument --n: expected an integer >= 1, found -1"),
     (["robustness", "RUN", "--jitter", "nan"], "argument --jitter: expected a number in [0.0, 0.5], found nan"),
 ]
@@ -75,7 +75,7 @@ def test_a_nan_policy_is_refused(tmp_path, capsys):
     n = 85
     NumpyPolicy(np.zeros(n), np.ones(n), (np.full((n, 4), np.nan), np.zeros((4, 23))), (np.zeros(4), np.zeros(23)),
                 {}).save(tmp_path / "nan.npz")
-    _error(["predict", "--run-dir", str(tmp_path / "run"), "--set", f"scenario.policy={tmp_path / 'nan.npz'}"], capsys,
+    _error(["predict", "--run-dir", str(tmp_path / "run"), "--set", f"policy={tmp_path / 'nan.npz'}"], capsys,
            "nan.npz: policy holds NaN or infinite numbers")
     assert not (tmp_path / "run").exists()
 
@@ -117,8 +117,7 @@ def finished_run(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("hostile")
     policy = write_zero_policy(root / "zero.npz")
-    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(
-        terms=(O.Term("failure", 1000.0, (("cycles", 2.0),)), O.Term("knee_peak", 1.0, (("last", 2.0),))), cycles=2))
+    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(cycles=2, scored_cycles=2))
     run = PredictionRun(PredictConfig(scenario=scen, popsize=4, max_generations=1), root / "run")
     run.finish(run.search(SerialExecutor(), progress=False))
     return root / "run"
@@ -176,7 +175,7 @@ def test_resume_with_a_changed_problem_is_refused_and_writes_nothing(run, capsys
 
 def test_resume_may_extend_the_stopping_rules(run, capsys):
     assert main(["predict", "--resume", str(run), "--executor", "serial", "--no-robustness", "--no-report",
-                 "--set", "max_generations=2"]) == 0
+                 "--set", "search.max_generations=2"]) == 0
     assert json.loads((run / "prediction.json").read_text())["generations"] == 2
     assert json.loads((run / "config.json").read_text())["max_generations"] == 2
 

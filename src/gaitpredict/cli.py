@@ -347,43 +347,55 @@ def _executor(args):
     return make_executor(args.executor, workers=args.workers, address=args.address)
 
 
+def _resume_key(item: str) -> str:
+    return item.split("=", 1)[0].strip().removeprefix("search.")
+
+
 def cmd_predict(args) -> int:
     from gaitpredict import config as config_util
     from gaitpredict.predict import run as R
+    from gaitpredict.rundir import check_writable, write_text
+    from gaitpredict.scenarios import files as S
+    from gaitpredict.scenarios.schema import compile_scenario
 
+    scenario_files = {}
     if args.resume:
         run_dir = Path(args.resume)
-        # --set on resume extends the stopping rules (e.g. --set max_minutes=30), recorded in config.json
+        if args.scenario:
+            raise GaitError("--resume continues the run's own scenario; --scenario starts a new run")
+        # --set on resume extends the stopping rules (e.g. --set search.max_minutes=30), recorded in config.json
         for item in args.set:
-            if item.split("=", 1)[0].strip() not in R.RESUMABLE:
-                raise GaitError(f"--resume with --set {item}: only {', '.join(R.RESUMABLE)} can change "
+            if _resume_key(item) not in R.RESUMABLE:
+                raise GaitError(f"--resume with --set {item}: only {', '.join(R.RESUMABLE)} (of [search]) can change "
                                 "in a running search; start a new run for anything else")
-        cfg = config_util.override(R.load_config(run_dir), args.set)
+        cfg = config_util.override(R.load_config(run_dir), [item.strip().removeprefix("search.") for item in args.set])
         R.check_problem(run_dir, cfg)
     else:
-        cfg = R.PredictConfig()
-        if args.full:
-            cfg = config_util.override(cfg, [f"{k}={v}" for k, v in R.FULL.items()])
-        cfg = config_util.override(cfg, args.set)
-        run_dir = Path(args.run_dir or time.strftime("runs/predict-%Y%m%d-%H%M%S"))
+        edits = ([f"search.{k}={v}" for k, v in R.FULL.items()] if args.full else []) + list(args.set)
+        scenario, text = S.load(args.scenario or S.DEFAULT, edits)
+        cfg = compile_scenario(scenario)
+        scenario_files = {"scenario.toml": text, "scenario_resolved.toml": S.dump(scenario)}
+        run_dir = Path(args.run_dir or time.strftime(f"runs/{scenario.name}-%Y%m%d-%H%M%S"))
         if any((run_dir / f).exists() for f in ("state.npz", "state.pkl", "config.json")):
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir}")
     args.executor = args.executor or cfg.executor
     args.workers = cfg.workers if args.workers is None else args.workers
     args.address = cfg.ray_address if args.address is None else args.address
     from gaitpredict.predict.evaluate import load_policy, load_reference
-    from gaitpredict.rundir import check_writable
 
     load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
     load_policy(cfg.scenario.policy)
     run = R.PredictionRun(cfg, run_dir)
     check_writable(run_dir)
+    for name, text in scenario_files.items():
+        write_text(run_dir / name, text)
     if args.resume:
         run.load_state()  # a bad or foreign state fails here, before anything is written
         if args.set:
             from gaitpredict.rundir import write_json
 
             write_json(run_dir / "config.json", config_util.to_dict(cfg))
+    print(f"scenario {cfg.scenario.name}: {cfg.scenario.title}")
     print(f"run directory: {run_dir}  ({run.space.size} parameters, executor {args.executor})")
     ex = _executor(args)
     try:
@@ -392,21 +404,26 @@ def cmd_predict(args) -> int:
         if not args.no_robustness:
             from gaitpredict.predict.robustness import robustness
 
-            rb = robustness(run_dir, ex, n=args.robustness_n, jitter=cfg.robust_jitter)
-            print(f"robustness: {rb['walked_15_cycles']}/{rb['n']} walked 15 cycles, knee constraint held in "
-                  f"{rb['knee_constraint_held']}")
+            print(_robustness_line(robustness(run_dir, ex, n=args.robustness_n, jitter=cfg.robust_jitter)))
     finally:
         ex.close()
     print(f"best objective {pred['objective']:.4f} (re-simulated: {pred['objective_reevaluated']:.4f}); "
-          f"cycles walked {pred['cycles_completed']}; right-knee peak (last 10 cycles) "
-          f"{pred['knee_peak_last10_deg'] if pred['knee_peak_last10_deg'] is not None else float('nan'):.1f} deg "
-          f"(target {pred['knee_target_deg']:.0f})")
+          f"cycles walked {pred['cycles_completed']} of {pred['cycles_target']}")
+    for c in pred["constraints"]:
+        mean = "n/a" if c["mean_scored"] is None else f"{c['mean_scored']:.2f}"
+        print(f"  {c['description']}: {mean} (mean of the last {pred['scored_cycles']} cycles): "
+              f"{'met' if c['violation'] == 0 else 'NOT met'}")
     if not args.no_report:
         from gaitpredict.report.html import write_report
 
         print(f"report: {write_report(run_dir)}")
     print(f"results: {run_dir}")
     return 0
+
+
+def _robustness_line(rb: dict) -> str:
+    return (f"robustness: {rb['walked']}/{rb['n']} walked {rb['cycles']} cycles; every constraint "
+            f"({'; '.join(rb['constraints']) or 'none'}) held in {rb['constraints_held']} of them")
 
 
 def cmd_robustness(args) -> int:
@@ -423,8 +440,39 @@ def cmd_robustness(args) -> int:
         rb = robustness(Path(args.run), ex, n=args.n, jitter=args.jitter, seed=args.seed)
     finally:
         ex.close()
-    print(f"{rb['walked_15_cycles']}/{rb['n']} walked 15 cycles; knee constraint held in "
-          f"{rb['knee_constraint_held']} of them (target {rb['knee_target_deg']:.0f} deg)")
+    print(_robustness_line(rb))
+    return 0
+
+
+def cmd_scenarios_list(args) -> int:
+    from gaitpredict.scenarios import files as S
+
+    _print_table([{"name": n, "title": S.load(n)[0].title} for n in S.builtin_names()])
+    return 0
+
+
+def cmd_scenarios_show(args) -> int:
+    from gaitpredict.scenarios import files as S
+
+    print(S.dump(S.load(args.scenario, args.set)[0]), end="")
+    return 0
+
+
+def cmd_scenarios_new(args) -> int:
+    import dataclasses
+
+    from gaitpredict.rundir import write_text
+    from gaitpredict.scenarios import files as S
+
+    if not args.name.replace("_", "").replace("-", "").isalnum():
+        raise GaitError(f"scenario name {args.name!r}: expected letters, digits, '_' or '-'")
+    out = Path(args.out or f"{args.name}.toml")
+    if out.exists():
+        raise GaitError(f"{out}: already exists; nothing was written")
+    scenario = dataclasses.replace(S.load(args.source)[0], name=args.name)
+    write_text(out, S.dump(scenario))
+    print(f"{out}: a copy of {args.source} to edit (every key documented in docs/scenarios.md); run it with "
+          f"gaitpredict predict --scenario {out}")
     return 0
 
 
@@ -510,15 +558,17 @@ def _add_stage_commands(sub) -> None:
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate_policy)
 
-    p = sub.add_parser("predict", help="stiff-knee prediction (CMA-ES over the reference curves)")
+    p = sub.add_parser("predict", help="predict the gait of a scenario (CMA-ES over the reference curves)")
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
+                   help="a built-in scenario (gaitpredict scenarios list) or a scenario file; default knee_brace")
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
     p.add_argument("--resume", default=None, metavar="RUN")
     p.add_argument("--run-dir", default=None)
     p.add_argument("--robustness-n", type=_count(1), default=100)
     p.add_argument("--no-robustness", action="store_true")
     p.add_argument("--no-report", action="store_true")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="edit PredictConfig, e.g. --set robust_phases=3 --set scenario.reference=C0-2")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="edit the scenario, e.g. --set search.max_minutes=5 --set condition.stops.0.min_deg=-25")
     _add_executor_args(p)
     p.set_defaults(func=cmd_predict)
 
@@ -536,6 +586,19 @@ def _add_stage_commands(sub) -> None:
     rp.add_argument("--c1", nargs="*", default=[], metavar="FILE",
                     help="measured trials of the braced condition (.mot/.sto/.csv), drawn in blue")
     rp.set_defaults(func=cmd_report)
+
+    sc = sub.add_parser("scenarios", help="prediction scenarios: list, show, copy to edit").add_subparsers(
+        dest="scenarios_cmd", required=True)
+    sc.add_parser("list", help="the built-in scenarios").set_defaults(func=cmd_scenarios_list)
+    ss = sc.add_parser("show", help="a scenario with every default filled in (TOML)")
+    ss.add_argument("scenario", metavar="NAME|FILE.toml")
+    ss.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="edit it first")
+    ss.set_defaults(func=cmd_scenarios_show)
+    sn = sc.add_parser("new", help="write a copy of a scenario to edit")
+    sn.add_argument("name")
+    sn.add_argument("--from", dest="source", default="knee_brace", metavar="NAME|FILE.toml")
+    sn.add_argument("--out", default=None, metavar="FILE.toml", help="default: NAME.toml here")
+    sn.set_defaults(func=cmd_scenarios_new)
 
     c = sub.add_parser("curves", help="NURBS curves: fit report, built-in library, presets").add_subparsers(
         dest="curves_cmd", required=True)

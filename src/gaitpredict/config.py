@@ -33,6 +33,8 @@ class Rule:
     expected: str
     ok: Callable[[typing.Any], bool]
     whole: bool = False
+    #: Added to the error for a value that fails (e.g. a did-you-mean).
+    hint: Callable[[typing.Any], str] | None = None
 
 
 def at_least(lo: float) -> Rule:
@@ -49,8 +51,20 @@ def between(lo: float, hi: float, *, low_open: bool = False, high_open: bool = F
     return Rule(f"a value in {text}", lambda v: (v > lo if low_open else v >= lo) and (v < hi if high_open else v <= hi))
 
 
+def _closest(names) -> Callable[[typing.Any], str]:
+    def hint(value) -> str:
+        close = difflib.get_close_matches(str(value), [str(n) for n in names], n=1)
+        return f" (did you mean {close[0]!r}?)" if close and isinstance(value, str) else ""
+    return hint
+
+
 def one_of(*choices) -> Rule:
-    return Rule(f"one of {', '.join(map(str, choices))}", lambda v: v in choices)
+    return Rule(f"one of {', '.join(map(str, choices))}", lambda v: v in choices, hint=_closest(choices))
+
+
+def name_in(names, what: str) -> Rule:
+    """One of ``names`` (described as ``what``); the error suggests the closest."""
+    return Rule(what, lambda v: v in names, hint=_closest(names))
 
 
 def zero_or(rule: Rule) -> Rule:
@@ -160,8 +174,10 @@ def validate(cfg) -> None:
             continue
         for rule in rules.get(f.name, ()):
             items = (value,) if rule.whole or not isinstance(value, tuple) else value
-            if not all(rule.ok(v) for v in items):
-                raise ConfigError(f"{where}: expected {rule.expected}, found {value!r}")
+            bad = [v for v in items if not rule.ok(v)]
+            if bad:
+                hint = rule.hint(bad[0]) if rule.hint else ""
+                raise ConfigError(f"{where}: expected {rule.expected}, found {value!r}{hint}")
 
 
 # -- editing and JSON ---------------------------------------------------------------------------
@@ -215,6 +231,12 @@ def _set(obj, parts: list[str], value: str, path: str):
                           f"fields: {', '.join(fields)}")
     hints = typing.get_type_hints(type(obj))
     current = getattr(obj, name)
+    if len(parts) > 2 and isinstance(current, tuple) and current and dataclasses.is_dataclass(current[0]):
+        if not parts[1].isdigit() or int(parts[1]) >= len(current):  # one entry of a list of sections
+            raise ConfigError(f"--set {path}: {name} has entries 0..{len(current) - 1}, found {parts[1]!r}")
+        items = list(current)
+        items[int(parts[1])] = _set(items[int(parts[1])], parts[2:], value, path)
+        return dataclasses.replace(obj, **{name: tuple(items)})
     if len(parts) > 1:
         if not dataclasses.is_dataclass(current):
             raise ConfigError(f"--set {path}: {name} is not a section")

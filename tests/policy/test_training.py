@@ -93,7 +93,7 @@ def test_variation_is_random_and_never_pairs_a_stop_with_its_joints_reference(li
         changed = [n for j, n in enumerate(curves.coordinate_names)
                    if not np.array_equal(curves.values[j], library[0].values[j])]
         assert sorted(changed) == sorted(what["offsets"])
-        for name, lo, hi in condition.stops:  # one side of the range cut, inside the reference's range
+        for name, lo, hi, _ in condition.stops:  # one side of the range cut, inside the reference's range
             ref = library[0].targets(np.linspace(0, 1, 64))[:, 6 + C.ACTUATED.index(name)]
             assert (np.isinf(lo) != np.isinf(hi)) and (ref.min() < lo < ref.max() or ref.min() < hi < ref.max())
         for k in drawn:
@@ -143,6 +143,10 @@ def test_scenario_specific_settings_are_named():
         "env.stiff_knee_share"]
     assert scenario_specific_settings({"env": {"sim": {"knee_brace_deg": 20.0}}}) == ["env.sim.knee_brace_deg"]
     assert scenario_specific_settings({"env": {"variation_share": 0.5, "sim": {"knee_brace_deg": None}}}) == []
+    stop = {"coordinate": "knee_angle_r", "min_deg": -20.0}
+    assert scenario_specific_settings({"env": {"sim": {"condition": {"stops": [stop], "sole": {"left_cm": 0.0}}}}}) == [
+        "env.sim.condition.stops"]
+    assert scenario_specific_settings({"env": {"sim": {"condition": {"stops": [], "speed_m_s": None}}}}) == []
 
 
 def test_training_can_start_from_a_policy(tmp_path):

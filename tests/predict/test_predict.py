@@ -37,12 +37,19 @@ def test_failure_term_graded_by_time():
     assert 0 < late < early <= 1.001
 
 
-def test_knee_term_last_ten_cycles():
+def test_knee_constraint_scores_the_last_ten_cycles():
     r = _rollout(knee_deg=(60.0,) * 5 + (25.0,) * 10)
-    assert O.knee_peak(r, target_deg=20.0, last=10) == pytest.approx(5.0, abs=0.01)
-    assert O.knee_peak(_rollout(knee_deg=(18.0,) * 15), target_deg=20.0) == 0.0
+    knee = dict(coordinate="knee_angle_r", measure="minimum", bound="at_least", limit=-20.0)
+    assert O.constraint(r, **knee, last=10) == pytest.approx(5.0, abs=0.01)
+    assert O.constraint(r, **knee, last=15) == pytest.approx((5 * 40 + 10 * 5) / 15, abs=0.01)
+    assert O.constraint(r, **knee, tolerance=2.0) == pytest.approx(3.0, abs=0.01)
+    assert O.constraint(_rollout(knee_deg=(18.0,) * 15), **knee) == 0.0
     total, terms = O.score(r, O.ObjectiveConfig())
-    assert total == pytest.approx(1000 * terms["failure"] + terms["knee_peak"] + 0.5 * terms["heading"])
+    assert total == pytest.approx(1000 * terms["failure"] + terms["knee_angle_r minimum"] + 0.5 * terms["heading"])
+    # the same knee as a peak of flexion: a range and an upper bound on another coordinate
+    assert O.constraint(r, coordinate="knee_angle_r", measure="range", bound="at_most", limit=20.0) == \
+        pytest.approx(5.0, abs=0.01)
+    assert O.constraint(r, coordinate="knee_angle_l", measure="peak", bound="at_most", limit=0.0) == 0.0
 
 
 def test_heading_term_penalises_turning_beyond_the_tolerance():
@@ -67,8 +74,7 @@ def zero_policy(tmp_path_factory):
 
 
 def _cfg(policy, **kw):
-    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(
-        terms=(O.Term("failure", 1000.0, (("cycles", 2.0),)), O.Term("knee_peak", 1.0, (("last", 2.0),))), cycles=2))
+    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(cycles=2, scored_cycles=2))
     return PredictConfig(scenario=scen, popsize=6, max_generations=kw.pop("max_generations", 3), **kw)
 
 
@@ -119,8 +125,8 @@ def test_kill_and_resume_loses_at_most_one_generation(tmp_path, zero_policy):
         cmd = [sys.executable, "-m", "gaitpredict.cli", "predict", "--executor", "serial", "--no-report",
                "--no-robustness", *extra]
         if not extra:
-            cmd += ["--run-dir", str(run_dir), "--set", f"scenario.policy={zero_policy}", "--set", "popsize=6",
-                    "--set", "max_generations=8", "--set", "scenario.objective.cycles=2"]
+            cmd += ["--run-dir", str(run_dir), "--set", f"policy={zero_policy}", "--set", "search.popsize=6",
+                    "--set", "search.max_generations=8", "--set", "cycles=2", "--set", "scored_cycles=2"]
         return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=os.environ | {
             "PYTHONUNBUFFERED": "1"})
 

@@ -225,22 +225,3 @@ def test_pelvis_up_heading_closed_form():
     c, s, up = np.cos(yaw), np.sin(yaw), R[:, :, 1]
     expected = np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
     np.testing.assert_allclose(pelvis_up_heading(euler), expected, atol=1e-12)
-
-
-def test_knee_brace_stops_flexion_and_is_per_simulator(library):
-    braced = Simulator(SimConfig(knee_brace_deg=20.0))
-    free = Simulator()
-    j = 7 + C.ACTUATED.index("knee_angle_r")
-    r = braced.run(library[0], cycles=1, max_seconds=1.0, stop_on_failure=False)
-    assert np.degrees(-r.qpos[:, j].min()) < 21.0  # the servo pulls toward 67 deg; the stop holds
-    r = free.run(library[0], cycles=1, max_seconds=1.0, stop_on_failure=False)
-    assert np.degrees(-r.qpos[:, j].min()) > 40.0  # the other simulator's model is not braced
-    braced.set_knee_brace(None)
-    np.testing.assert_array_equal(braced.model.jnt_range, free.model.jnt_range)
-
-
-def test_bad_brace_setting_is_a_config_error():
-    from gaitpredict.errors import ConfigError
-
-    with pytest.raises(ConfigError, match="knee_brace_deg"):
-        SimConfig(knee_brace_deg=-3.0)

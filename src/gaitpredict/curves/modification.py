@@ -14,10 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.config import NON_EMPTY, at_least, between, checked, name_in
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.errors import ConfigError
 
 
+@checked(name=name_in(C.COORDINATES, "a coordinate of the model"))
 @dataclass(frozen=True)
 class CoordinateBounds:
     """Offset range of one coordinate's control values: deg for angles, m for translations."""
@@ -27,6 +29,7 @@ class CoordinateBounds:
     high: float
 
 
+@checked(coordinates=NON_EMPTY, n_control=at_least(4), max_phase_shift=between(0.0, 0.5, low_open=True))
 @dataclass(frozen=True)
 class ModificationSpace:
     """Selected coordinates with bounds; ``phase_shift`` adds one shift (fraction of cycle) each."""
@@ -39,8 +42,6 @@ class ModificationSpace:
     def __post_init__(self):
         seen = set()
         for c in self.coordinates:
-            if c.name not in C.COORDINATES:
-                raise ConfigError(f"modification space: unknown coordinate {c.name!r}")
             if c.name in seen:
                 raise ConfigError(f"modification space: {c.name} listed twice")
             if not c.low < c.high:
@@ -118,12 +119,13 @@ def stiff_knee(n_control: int = 8, *, phase_shift: bool = False) -> Modification
     ), n_control=n_control, phase_shift=phase_shift)
 
 
-def knee_clip_offsets(curves: CurveSet, peak_flexion_deg: float, side: str = "r") -> np.ndarray:
-    """Knee control-value offsets (deg, one per control point) that clip the knee curve's flexion
-    at ``peak_flexion_deg``: knee_angle is negative in flexion and a NURBS curve stays within its
-    control values (convex hull), so the curve's peak is at most the clip."""
-    knee = curves.values[curves.coordinate_names.index(f"knee_angle_{side}")]
-    return np.degrees(np.maximum(knee, -np.radians(peak_flexion_deg)) - knee)
+def clip_offsets(curves: CurveSet, coordinate: str, low_deg: float, high_deg: float) -> np.ndarray:
+    """Control-value offsets (deg, one per control point) that keep an angle coordinate's curve
+    within [low_deg, high_deg] (either may be infinite): a NURBS curve stays within its control
+    values (convex hull), so the clipped curve does too. A knee brace at 20 deg flexion is
+    ``knee_angle_r`` within [-20, inf] (knee_angle is negative in flexion)."""
+    v = curves.values[curves.coordinate_names.index(coordinate)]
+    return np.degrees(np.clip(v, np.radians(low_deg), np.radians(high_deg)) - v)
 
 
 PRESETS = {"stiff_knee": stiff_knee}

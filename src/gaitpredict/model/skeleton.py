@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from gaitpredict import coordinates as C
 from gaitpredict.config import POSITIVE, between, checked
+from gaitpredict.sim.condition import BodyChanges
 
 FIGURES = Path(__file__).with_name("subject1.json")
 
@@ -109,8 +110,15 @@ def _capsule(name, a, b, r, bits, aff) -> str:
             f'contype="{bits}" conaffinity="{aff}" material="body"/>')
 
 
-def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None, figures: dict | None = None) -> str:
-    """MJCF text of the skeleton of ``figures`` (default: the built-in subject's, ``subject1.json``)."""
+#: Density (kg/m^3) of an added mass, drawn and given inertia as a solid sphere (a lead-and-sand
+#: weight: about 6 cm radius for 2 kg).
+ADDED_MASS_DENSITY = 2000.0
+
+
+def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None, figures: dict | None = None,
+               changes: BodyChanges = BodyChanges()) -> str:
+    """MJCF text of the skeleton of ``figures`` (default: the built-in subject's, ``subject1.json``),
+    with a condition's soles and added masses (``changes``)."""
     fig = figures if figures is not None else subject_figures()
     B = fig["bodies"]
     contacts = contacts or fig["contacts"]
@@ -140,15 +148,16 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
         ankle = B[f"talus_{side}"]["location_in_parent"]
         toes = B[f"toes_{side}"]["location_in_parent"]
         c = contacts
+        sole = changes.soles_m["rl".index(side)]  # a raised sole: the contact spheres sit lower
         # Two spheres under the heel and two under the ball of the foot (lateral, medial): a support
         # polygon about as wide as the foot, so the ankle and subtalar joints can balance sideways.
         # Two more under the forefoot, ahead of the ball, set just clear of the floor in the reference
         # except at push-off: the welded toes cannot roll, so without them the foot would leave the
         # ground about 10 % of the cycle before the measured toe-off.
-        spheres = [(n, [c[f"{p}_x"], c[f"{p}_y"], sgn * z * c[f"{p}_z"]]) for n, p, sgn in (
+        spheres = [(n, [c[f"{p}_x"], c[f"{p}_y"] - sole, sgn * z * c[f"{p}_z"]]) for n, p, sgn in (
             ("heel_lat", "heel", 1), ("heel_med", "heel", -1), ("ball_lat", "ball", 1), ("ball_med", "ball", -1))]
         if "fore_x" in c:
-            spheres += [(f"fore_{k}", [c["fore_x"], c[f"fore_y_{k}"], sgn * z * c["fore_z"]])
+            spheres += [(f"fore_{k}", [c["fore_x"], c[f"fore_y_{k}"] - sole, sgn * z * c["fore_z"]])
                         for k, sgn in (("lat", 1), ("med", -1))]
         foot_geoms = "".join(
             f'<geom name="{name}_{side}" type="sphere" pos="{_v(pos)}" size="{r_foot}" contype="{_FEET}" '
@@ -157,6 +166,9 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
             for name, pos in spheres
         ) + (f'<geom name="sole_{side}" type="box" pos="{_v([0.09, c["heel_y"], 0])}" size="0.1 0.012 0.04" '
              'contype="0" conaffinity="0" material="body"/>')
+        if sole > 0:
+            foot_geoms += (f'<geom name="raised_sole_{side}" type="box" pos="{_v([0.09, c["heel_y"] - r_foot - sole / 2, 0])}" '
+                           f'size="0.11 {sole / 2:.6g} 0.045" contype="0" conaffinity="0" material="device"/>')
         return (
             f'<body name="femur_{side}" pos="{loc(f"femur_{side}")}">{_inertial(B[f"femur_{side}"])}{joints(f"femur_{side}")}'
             + _capsule(f"thigh_{side}", [0, -0.10, 0], [knee[0], knee[1] + 0.05, knee[2]], 0.045, bit, aff)
@@ -235,6 +247,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
     <material name="body" rgba=".78 .62 .52 1"/>
     <material name="foot" rgba=".25 .3 .45 1"/>
+    <material name="device" rgba=".9 .55 .1 1"/>
   </asset>
   <worldbody>
     <light pos="0 4 2" dir="0 -1 -0.4" directional="true"/>
@@ -255,13 +268,31 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
   <actuator>{"".join(actuators)}</actuator>
   <sensor>{"".join(sensors)}</sensor>
 </mujoco>""")
-    return "\n".join(out)
+    return _add_masses("\n".join(out), changes.masses, B)
+
+
+def _add_masses(mjcf: str, masses, bodies: dict) -> str:
+    """``mjcf`` with each (segment, kg, position or None) welded to its segment as a solid sphere."""
+    if not masses:
+        return mjcf
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(mjcf)
+    for k, (segment, kg, pos) in enumerate(masses):
+        parent = root.find(f".//body[@name='{segment}']")
+        r = (3.0 * kg / (4.0 * np.pi * ADDED_MASS_DENSITY)) ** (1.0 / 3.0)
+        i = 0.4 * kg * r * r
+        at = pos if pos is not None else bodies[segment]["mass_center"]
+        b = ET.SubElement(parent, "body", name=f"added_mass_{k}_{segment}", pos=_v(at))
+        ET.SubElement(b, "inertial", pos="0 0 0", mass=f"{kg:.6g}", diaginertia=_v([i, i, i]))
+        ET.SubElement(b, "geom", type="sphere", size=f"{r:.6g}", contype="0", conaffinity="0", material="device")
+    return ET.tostring(root, encoding="unicode")
 
 
 @lru_cache(maxsize=8)
-def load_model(cfg: ModelConfig = ModelConfig()) -> mujoco.MjModel:
-    """Compiled model (cached per config)."""
-    return mujoco.MjModel.from_xml_string(build_mjcf(cfg))
+def load_model(cfg: ModelConfig = ModelConfig(), changes: BodyChanges = BodyChanges()) -> mujoco.MjModel:
+    """Compiled model (cached per config and a condition's body changes)."""
+    return mujoco.MjModel.from_xml_string(build_mjcf(cfg, changes=changes))
 
 
 def qpos_from_coordinates(q: np.ndarray) -> np.ndarray:

@@ -30,7 +30,8 @@ from gaitpredict.config import FRACTION, NON_NEGATIVE, POSITIVE, at_least, betwe
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
 from gaitpredict.sim import realism
-from gaitpredict.sim.simulator import Condition, SimConfig, Simulator
+from gaitpredict.sim.condition import STOP_STIFFNESS_S, Condition
+from gaitpredict.sim.simulator import SimConfig, Simulator
 
 
 @checked(episode_s=POSITIVE, variation_share=FRACTION, offset_count=ordered_pair(NON_NEGATIVE), offset_deg=NON_NEGATIVE,
@@ -97,8 +98,9 @@ def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -
     for j in stop_j:
         lo, hi = float(ref[:, j].min()), float(ref[:, j].max())
         cut = rng.uniform(*cfg.stop_cut) * max(hi - lo, np.radians(5.0))
-        stops.append((C.ACTUATED[j], lo + cut, np.inf) if rng.random() < 0.5 else (C.ACTUATED[j], -np.inf, hi - cut))
-    weak = [(C.ACTUATED[j], float(rng.uniform(*cfg.weak_scale))) for j in weak_j]
+        stops.append((C.ACTUATED[j], lo + cut, np.inf, STOP_STIFFNESS_S) if rng.random() < 0.5
+                     else (C.ACTUATED[j], -np.inf, hi - cut, STOP_STIFFNESS_S))
+    weak = [(C.ACTUATED[j], scale, scale) for j in weak_j for scale in [float(rng.uniform(*cfg.weak_scale))]]
     n_mass = int(rng.integers(cfg.mass_count[0], cfg.mass_count[1] + 1))
     mass = [(MASS_SEGMENTS[k], float(rng.uniform(*cfg.mass_scale)))
             for k in rng.choice(len(MASS_SEGMENTS), n_mass, replace=False)]

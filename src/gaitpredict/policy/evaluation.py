@@ -7,6 +7,7 @@ import numpy as np
 
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.sim import realism
+from gaitpredict.sim.condition import ConditionConfig, JointStop
 from gaitpredict.sim.simulator import SimConfig, Simulator
 
 TRAINING = range(8)
@@ -31,16 +32,17 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
     knee's peak flexion."""
     from dataclasses import replace
 
-    from gaitpredict.curves.modification import knee_clip_offsets
+    from gaitpredict.curves.modification import clip_offsets
 
     library = library or default_library()
-    sim = Simulator(replace(cfg, knee_brace_deg=knee_brace_deg))
+    brace = () if knee_brace_deg is None else (JointStop("knee_angle_r", min_deg=-knee_brace_deg),)
+    sim = Simulator(replace(cfg, condition=ConditionConfig(stops=brace)))
     rows = []
     for k, curves in enumerate(library):
         if knee_brace_deg is not None:
             j = curves.coordinate_names.index("knee_angle_r")
             values = curves.values.copy()
-            values[j] += np.radians(knee_clip_offsets(curves, knee_brace_deg))
+            values[j] += np.radians(clip_offsets(curves, "knee_angle_r", -knee_brace_deg, np.inf))
             curves = curves.derived(name=curves.name, positions=curves.positions, values=values, changed=[j])
         r = sim.run(curves, start_phase=0.0, cycles=cycles, policy=policy)
         ok = r.success and r.cycles_completed >= cycles

@@ -51,12 +51,14 @@ def train_command(run_dir: Path, cfg: dict, samples: int) -> str:
 
 
 #: Training settings that rehearse a prediction scenario: episodes braced or on stiff-knee
-#: references (older versions' ``env.stiff_knee_*``), or a simulated brace in every episode.
+#: references (older versions' ``env.stiff_knee_*``), or a condition (a device, an impairment) in
+#: every episode (``env.sim.condition``; older versions' ``knee_brace_deg``).
 def scenario_specific_settings(cfg: dict) -> list[str]:
     """The settings of one stage's config (as in run.json) that rehearse a prediction scenario."""
     flat = _flat(cfg)
     bad = [k for k, v in flat.items() if "stiff_knee_share" in k and v]
     bad += [k for k, v in flat.items() if k.endswith("knee_brace_deg") and v is not None]
+    bad += [k for k, v in flat.items() if ".condition." in f".{k}" and v not in (None, [], 0, 0.0)]
     return bad
 
 

@@ -11,32 +11,42 @@ import numpy as np
 from gaitpredict import config as config_util
 from gaitpredict.config import Rule, between, checked, one_of
 from gaitpredict.curves.curveset import CurveSet, default_library
-from gaitpredict.curves.modification import PRESETS, ModificationSpace, knee_clip_offsets, preset
+from gaitpredict.curves.modification import ModificationSpace, clip_offsets, stiff_knee
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
+from gaitpredict.sim.condition import ConditionConfig, JointStop
 from gaitpredict.sim.simulator import Rollout, SimConfig, Simulator
 
 _NAMED = Rule("a name or a path", lambda s: s.strip() != "")
 
 
-@checked(reference=_NAMED, policy=_NAMED, preset=one_of(*PRESETS), start_phase=between(0.0, 1.0, high_open=True))
+def _knee_brace() -> SimConfig:
+    return SimConfig(condition=ConditionConfig(stops=(JointStop("knee_angle_r", min_deg=-20.0),)))
+
+
+@checked(reference=_NAMED, policy=_NAMED, start=one_of("reference", "within_stops"),
+         start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """What is simulated: the reference cycle, the policy, the modification space, the objective.
+    """What is simulated: the reference cycle, the policy, the body's condition (``sim.condition``),
+    the modification space and where the search starts, the objective. The compiled form of a
+    scenario file (``gaitpredict.scenarios``); the default is the built-in ``knee_brace``: the right
+    knee's flexion stops at 20 deg in the simulation itself."""
 
-    The default is the knee brace: the right knee's flexion stops at 20 deg in the simulation
-    itself (``sim.knee_brace_deg``; ``none`` simulates no device, the paper's set-up, where only the
-    objective asks for the limit)."""
-
-    sim: SimConfig = field(default_factory=lambda: SimConfig(knee_brace_deg=20.0))
+    #: The scenario's name and one-line title (reports, run listings).
+    name: str = "knee_brace"
+    title: str = "Knee brace: right-knee flexion stopped at 20 deg"
+    sim: SimConfig = field(default_factory=_knee_brace)
     objective: O.ObjectiveConfig = field(default_factory=O.ObjectiveConfig)
     #: A built-in library cycle ("C0-1" .. "C0-11") or a CurveSet .npz path.
     reference: str = "C0-1"
     #: "shipped" or a policy .npz path.
     policy: str = "shipped"
-    preset: str = "stiff_knee"
-    phase_shift: bool = False
+    space: ModificationSpace = field(default_factory=stiff_knee)
+    #: "within_stops": the reference with each stopped or locked coordinate of the space clipped
+    #: into its stops (a reference the constrained joint can follow); "reference": unchanged.
+    start: str = "within_stops"
     start_phase: float = 0.0
 
 
@@ -63,21 +73,17 @@ def load_policy(spec: str) -> NumpyPolicy:
     return policy
 
 
-def space_of(cfg: ScenarioConfig) -> ModificationSpace:
-    return preset(cfg.preset, phase_shift=cfg.phase_shift)
-
-
 def start_vector(cfg: ScenarioConfig) -> np.ndarray:
-    """Where the search starts (physical units): the reference itself, except that with a knee
-    brace the right knee's control values are clipped at the brace angle (a reference the braced
-    leg can follow)."""
-    space = space_of(cfg)
+    """Where the search starts (physical units, ``ScenarioConfig.start``), within the space's bounds."""
+    space = cfg.space
     vec = np.zeros(space.size)
-    brace = cfg.sim.knee_brace_deg
-    if brace is not None and "knee_angle_r" in [c.name for c in space.coordinates]:
+    if cfg.start == "within_stops":
         lo, hi = space.bounds()
-        sl = space.control_slice("knee_angle_r")
-        vec[sl] = np.clip(knee_clip_offsets(load_reference(cfg.reference), brace), lo[sl], hi[sl])
+        names = [c.name for c in space.coordinates]
+        for name, (low, high) in cfg.sim.condition.limits_deg().items():
+            if name in names:
+                sl = space.control_slice(name)
+                vec[sl] = np.clip(clip_offsets(load_reference(cfg.reference), name, low, high), lo[sl], hi[sl])
     return vec
 
 
@@ -89,7 +95,7 @@ class Context:
         self.sim = Simulator(cfg.sim)
         self.reference = load_reference(cfg.reference)
         self.policy = load_policy(cfg.policy)
-        self.space = space_of(cfg)
+        self.space = cfg.space
 
     def simulate(self, vector: np.ndarray, phase_offset: float = 0.0) -> Rollout:
         curves = self.space.apply(self.reference, vector)
@@ -110,11 +116,14 @@ def context(cfg: ScenarioConfig) -> Context:
 
 
 def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
+    """The objective and its terms; the walk; each constraint's measure (mean over the scored
+    cycles) and whether all hold (every constraint term 0)."""
     total, terms = O.score(r, cfg.objective)
-    knee = r.peak_knee_flexion_deg("r")
+    keys = [t.key for t in cfg.objective.constraints]
     return {"objective": total, "terms": terms, "cycles": r.cycles_completed, "success": bool(r.success),
             "failure": r.failure, "failure_time_s": float(r.failure_time_s),
-            "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None}
+            "constraints": O.constraint_measures(r, cfg.objective),
+            "constraints_met": all(terms[k] == 0.0 for k in keys)}
 
 
 def evaluate_task(task: tuple) -> dict:
@@ -129,7 +138,7 @@ def evaluate_task(task: tuple) -> dict:
     except (ValueError, FloatingPointError) as exc:  # a numerically broken candidate scores as a failure
         return {"objective": float(sum(t.weight for t in cfg.objective.terms if t.name == "failure")) * 1.001,
                 "terms": {}, "cycles": 0, "success": False, "failure": f"diverged ({exc})", "failure_time_s": 0.0,
-                "knee_peak_last10_deg": None}
+                "constraints": {t.key: None for t in cfg.objective.constraints}, "constraints_met": False}
     out = summarise(r, cfg)
     if keep is not None:
         from gaitpredict.predict.compensation import cycle_coordinates

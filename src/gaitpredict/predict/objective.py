@@ -2,10 +2,14 @@
 
 The paper's objective is ``failure`` (a heavy penalty when the simulation falls or the legs
 collide before N gait cycles, graded by how early, so CMA-ES can climb out of failing regions)
-plus a pathology term, here ``knee_peak`` (right-knee peak flexion above the brace's limit,
-averaged over the last 10 cycles). Beyond the paper, ``heading`` keeps the walk straight, and
-``flight`` and ``grf_peak`` (optional) ask for the realism of human walking.
-New terms register in ``TERMS`` without touching the optimiser.
+plus a pathology term; here that is a ``constraint`` on any coordinate (its peak, minimum or range
+in each scored cycle kept at most or at least a limit: the stiff knee's "right-knee flexion at most
+20 deg" is ``knee_angle_r`` minimum at least -20). Beyond the paper: ``heading`` keeps the walk
+straight, ``speed`` asks for a walking speed, ``grf_symmetry`` for equal loading of both feet,
+``effort`` for cheap gaits, and ``flight`` and ``grf_peak`` for the realism of human walking.
+
+Every term sees the scenario's cycle counts: ``cycles`` (the walk) and ``last`` (the scored cycles,
+the last ones of the walk). New terms register in ``TERMS`` without touching the optimiser.
 """
 
 from __future__ import annotations
@@ -16,24 +20,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitpredict import coordinates as C
-from gaitpredict.config import NON_NEGATIVE, Rule, at_least, checked
+from gaitpredict.config import NON_NEGATIVE, at_least, checked, name_in
 from gaitpredict.errors import ConfigError
 from gaitpredict.sim.simulator import Rollout, heading_yaw
 
-
-@checked(name=Rule("a known term (objective.TERMS: failure, knee_peak, heading, joint_range, speed)",
-                   lambda n: n in TERMS), weight=NON_NEGATIVE)
-@dataclass(frozen=True)
-class Term:
-    """One weighted objective term; ``params`` are the term function's keyword arguments
-    (weight 0: the term is reported, not counted)."""
-
-    name: str
-    weight: float
-    params: tuple[tuple[str, float], ...] = ()
+#: What a constraint measures in each scored cycle.
+MEASURES = ("peak", "minimum", "range")
 
 
-def failure(r: Rollout, *, cycles: float = 15.0) -> float:
+def failure(r: Rollout, *, cycles: int = 15) -> float:
     """1 - (fraction of the target walk done before failing): 0 on success, 1 for a fall at t=0."""
     if r.success and r.cycles_completed >= cycles:
         return 0.0
@@ -41,25 +36,35 @@ def failure(r: Rollout, *, cycles: float = 15.0) -> float:
     return float(1.0 - min(done / (cycles * r.period_s), 1.0)) + (1e-3 if not r.success else 0.0)
 
 
-def knee_peak(r: Rollout, *, target_deg: float = 20.0, last: float = 10.0, side_r: float = 1.0) -> float:
-    """Mean over the last ``last`` completed cycles of max(0, peak knee flexion - target), deg.
-
-    With fewer completed cycles the available ones are used; with none, the peak flexion of the
-    whole simulated time stands in, so failing candidates are still ranked by their knee."""
-    side = "r" if side_r else "l"
-    peaks = r.peak_knee_flexion_deg(side)
-    if peaks.size == 0:
-        j = 7 + C.ACTUATED.index(f"knee_angle_{side}")
-        peaks = np.array([np.degrees(-r.qpos[:, j].min())]) if r.steps else np.array([90.0])
-    tail = peaks[-int(last):]
-    return float(np.mean(np.maximum(tail - target_deg, 0.0)))
+def coordinate_series(r: Rollout, coordinate: str) -> np.ndarray:
+    """One coordinate over the simulation, deg for angles and m for translations."""
+    if coordinate in C.ACTUATED:
+        q = r.qpos[:, 7 + C.ACTUATED.index(coordinate)]
+    else:
+        q = r.coordinates()[:, C.index(coordinate)]
+    return q if coordinate in C.TRANSLATIONS else np.degrees(q)
 
 
-def joint_range(r: Rollout, *, coordinate_index: float, low_deg: float, high_deg: float) -> float:
-    """Mean excursion (deg) of a coordinate outside [low, high] over the simulated time."""
-    j = 7 + int(coordinate_index) - 6
-    q = np.degrees(r.qpos[:, j])
-    return float(np.mean(np.maximum(q - high_deg, 0) + np.maximum(low_deg - q, 0))) if r.steps else 0.0
+def cycle_measure(r: Rollout, coordinate: str, measure: str) -> np.ndarray:
+    """``measure`` (peak, minimum or range) of ``coordinate`` in each completed cycle; with none
+    completed, of the whole simulated time (one value; none for an empty run)."""
+    q = coordinate_series(r, coordinate)
+    parts = [q[a:b + 1] for a, b in r.cycle_bounds()] or ([q] if r.steps else [])
+    stat = {"peak": np.max, "minimum": np.min, "range": np.ptp}[measure]
+    return np.array([float(stat(p)) for p in parts])
+
+
+def constraint(r: Rollout, *, coordinate: str, measure: str, bound: str, limit: float, tolerance: float = 0.0,
+               last: int = 10) -> float:
+    """Mean over the scored cycles of how far ``measure`` of ``coordinate`` lies beyond ``limit``
+    (``bound`` "at_most" or "at_least"; deg or m), less ``tolerance``, at least 0. With fewer
+    completed cycles the available ones count; with none, the whole simulated time, so failing
+    candidates are still ranked by the constraint."""
+    values = cycle_measure(r, coordinate, measure)[-int(last):]
+    if values.size == 0:
+        return 90.0
+    beyond = values - limit if bound == "at_most" else limit - values
+    return float(np.mean(np.maximum(beyond - tolerance, 0.0)))
 
 
 def speed(r: Rollout, *, target_m_s: float = 1.3) -> float:
@@ -70,10 +75,10 @@ def speed(r: Rollout, *, target_m_s: float = 1.3) -> float:
     return float(abs(v - target_m_s))
 
 
-def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 10.0) -> float:
-    """Turning beyond a tolerance: mean change of walking direction per cycle (deg) over the last
-    ``last`` completed cycles, minus ``tolerance_deg_per_cycle``, at least 0. Keeps predictions
-    walking straight, as in the gait lab (a 15-cycle walk otherwise may curve away)."""
+def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: int = 10) -> float:
+    """Turning beyond a tolerance: mean change of walking direction per cycle (deg) over the scored
+    cycles, minus ``tolerance_deg_per_cycle``, at least 0. Keeps predictions walking straight, as
+    in the gait lab (a 15-cycle walk otherwise may curve away)."""
     bounds = r.cycle_bounds()[-int(last):]
     if not bounds:
         return 0.0
@@ -81,72 +86,149 @@ def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: float = 1
     return float(max(abs(yaw[-1] - yaw[0]) / len(bounds) - tolerance_deg_per_cycle, 0.0))
 
 
-def _last_cycles_grf(r: Rollout, last: float) -> np.ndarray:
-    """Vertical GRF (N, right and left) over the last ``last`` completed cycles (all steps when none)."""
+def _scored_grf(r: Rollout, last: int) -> np.ndarray:
+    """Vertical GRF (N, right and left) over the scored cycles (all steps when none)."""
     bounds = r.cycle_bounds()[-int(last):]
     return r.grf_vertical_n[bounds[0][0]:bounds[-1][1]] if bounds else r.grf_vertical_n
 
 
-def flight(r: Rollout, *, threshold_n: float = 20.0, last: float = 10.0, tolerance_pct: float = 0.5) -> float:
-    """Share of the last ``last`` cycles with both feet off the ground (%), beyond a tolerance, at
-    least 0 (human walking has no flight phase; ``sim.realism`` measures it per cycle)."""
-    g = _last_cycles_grf(r, last)
+def flight(r: Rollout, *, threshold_n: float = 20.0, last: int = 10, tolerance_pct: float = 0.5) -> float:
+    """Share of the scored cycles with both feet off the ground (%), beyond a tolerance, at least 0
+    (human walking has no flight phase; ``sim.realism`` measures it per cycle)."""
+    g = _scored_grf(r, last)
     if g.shape[0] == 0:
         return 0.0
     return float(max(100.0 * np.mean(np.all(g <= threshold_n, axis=1)) - tolerance_pct, 0.0))
 
 
-def grf_peak(r: Rollout, *, body_weight_n: float = 608.2, limit_bw: float = 1.6, last: float = 10.0) -> float:
-    """95th percentile of either foot's vertical GRF over the last ``last`` cycles beyond
-    ``limit_bw`` body weights, at least 0 (landings that hit the ground too hard). The default
-    ``body_weight_n`` is the built-in subject's (62 kg); another subject's scenario sets its own."""
-    g = _last_cycles_grf(r, last)
+def grf_peak(r: Rollout, *, body_weight_n: float = 608.2, limit_bw: float = 1.6, last: int = 10) -> float:
+    """95th percentile of either foot's vertical GRF over the scored cycles beyond ``limit_bw``
+    body weights, at least 0 (landings that hit the ground too hard). The default ``body_weight_n``
+    is the built-in subject's (62 kg); another subject's scenario sets its own."""
+    g = _scored_grf(r, last)
     if g.shape[0] == 0:
         return 0.0
     return float(max(np.percentile(g.max(axis=1), 95) / body_weight_n - limit_bw, 0.0))
 
 
-TERMS = {"failure": failure, "knee_peak": knee_peak, "heading": heading, "joint_range": joint_range, "speed": speed,
-         "flight": flight, "grf_peak": grf_peak}
+def grf_symmetry(r: Rollout, *, tolerance_pct: float = 5.0, last: int = 10) -> float:
+    """Mean over the scored cycles of the difference between the feet's peak vertical GRF, in %
+    of their mean, beyond a tolerance, at least 0 (0 with no completed cycle)."""
+    bounds = r.cycle_bounds()[-int(last):]
+    if not bounds:
+        return 0.0
+    peaks = np.array([r.grf_vertical_n[a:b + 1].max(axis=0) for a, b in bounds])
+    asym = 100.0 * np.abs(peaks[:, 0] - peaks[:, 1]) / np.maximum(peaks.mean(axis=1), 1.0)
+    return float(max(np.mean(asym) - tolerance_pct, 0.0))
 
 
-#: Term parameters that count gait cycles: at least one.
-_CYCLE_COUNTS = ("cycles", "last")
+def effort(r: Rollout) -> float:
+    """Sum over the joints of the squared joint torque, integrated over time, per metre walked
+    forward (N^2 m^2 s / m, in thousands): the usual criterion of predictive simulation."""
+    distance = abs(float(r.qpos[-1, 0] - r.qpos[0, 0])) if r.steps else 0.0
+    return float(r.torque_sq_sum_nm2_s / max(distance, 0.1) / 1000.0)
 
 
-@checked(cycles=at_least(1))
+TERMS = {"failure": failure, "constraint": constraint, "heading": heading, "speed": speed, "flight": flight,
+         "grf_peak": grf_peak, "grf_symmetry": grf_symmetry, "effort": effort}
+#: Parameters every term gets from the objective (the walk's and the scored cycles), not from its own.
+FROM_OBJECTIVE = ("cycles", "last")
+#: Parameters that hold names, not numbers.
+_TEXT = {"coordinate": C.COORDINATES, "measure": MEASURES, "bound": ("at_most", "at_least")}
+
+
+@checked(name=name_in(tuple(TERMS), f"a known term ({', '.join(TERMS)})"), weight=NON_NEGATIVE)
 @dataclass(frozen=True)
-class ObjectiveConfig:
-    """The weighted terms (defaults: the paper's stiff-knee objective)."""
+class Term:
+    """One weighted objective term; ``params`` are the term function's keyword arguments
+    (weight 0: the term is reported, not counted)."""
 
-    terms: tuple[Term, ...] = field(default_factory=lambda: (
-        Term("failure", 1000.0, (("cycles", 15.0),)),
-        Term("knee_peak", 1.0, (("target_deg", 20.0), ("last", 10.0))),
-        Term("heading", 0.5, (("tolerance_deg_per_cycle", 1.0), ("last", 10.0))),
-    ))
-    cycles: int = 15
+    name: str
+    weight: float
+    params: tuple[tuple[str, float | str], ...] = ()
 
     def __post_init__(self):
-        for t in self.terms:
-            if t.name not in TERMS:
-                raise ConfigError(f"objective: unknown term {t.name!r}; terms: {', '.join(TERMS)}")
-            known = [p for p in inspect.signature(TERMS[t.name]).parameters if p != "r"]
-            for key, value in t.params:
-                if key not in known:
-                    raise ConfigError(f"objective term {t.name}: unknown parameter {key!r}; parameters: {', '.join(known)}")
-                if key in _CYCLE_COUNTS and value < 1:
-                    raise ConfigError(f"objective term {t.name}: {key} expected at least 1, found {value!r}")
+        known = [p for p in inspect.signature(TERMS[self.name]).parameters if p != "r" and p not in FROM_OBJECTIVE]
+        given = dict(self.params)
+        for key, value in self.params:
+            if key in FROM_OBJECTIVE:
+                raise ConfigError(f"objective term {self.name}: {key} is the objective's (ObjectiveConfig.cycles, "
+                                  "scored_cycles), not a term's")
+            if key not in known:
+                raise ConfigError(f"objective term {self.name}: unknown parameter {key!r}; parameters: "
+                                  f"{', '.join(known) or 'none'}")
+            if key in _TEXT and value not in _TEXT[key]:
+                raise ConfigError(f"objective term {self.name}: {key} expected one of {', '.join(_TEXT[key])}, "
+                                  f"found {value!r}")
+            if key not in _TEXT and (isinstance(value, str) or not np.isfinite(value)):
+                raise ConfigError(f"objective term {self.name}: {key} expected a finite number, found {value!r}")
+        missing = [p for p, v in inspect.signature(TERMS[self.name]).parameters.items()
+                   if v.default is inspect.Parameter.empty and p != "r" and p not in given]
+        if missing:
+            raise ConfigError(f"objective term {self.name}: missing parameter(s) {', '.join(missing)}")
+
+    @property
+    def key(self) -> str:
+        """The term's name in results: its name, or for a constraint "COORDINATE MEASURE"."""
+        p = dict(self.params)
+        return f"{p['coordinate']} {p['measure']}" if self.name == "constraint" else self.name
+
+
+@checked(cycles=at_least(1), scored_cycles=at_least(1))
+@dataclass(frozen=True)
+class ObjectiveConfig:
+    """The weighted terms (defaults: the paper's stiff-knee objective), the cycles to walk and how
+    many of the last ones are scored (all of them when fewer are walked)."""
+
+    terms: tuple[Term, ...] = field(default_factory=lambda: (
+        Term("failure", 1000.0),
+        Term("constraint", 1.0, (("coordinate", "knee_angle_r"), ("measure", "minimum"), ("bound", "at_least"),
+                                 ("limit", -20.0))),
+        Term("heading", 0.5, (("tolerance_deg_per_cycle", 1.0),)),
+    ))
+    cycles: int = 15
+    scored_cycles: int = 10
+
+    def __post_init__(self):
+        keys = [t.key for t in self.terms]
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        if twice:
+            raise ConfigError(f"objective: term(s) {', '.join(twice)} given twice")
+        if "failure" not in keys:
+            raise ConfigError("objective: the failure term is required (a prediction must walk)")
+
+    @property
+    def constraints(self) -> tuple[Term, ...]:
+        return tuple(t for t in self.terms if t.name == "constraint")
+
+
+def evaluate_term(r: Rollout, term: Term, cfg: ObjectiveConfig) -> float:
+    fn = TERMS[term.name]
+    accepted = inspect.signature(fn).parameters
+    counts = {k: v for k, v in (("cycles", cfg.cycles), ("last", cfg.scored_cycles)) if k in accepted}
+    return fn(r, **counts, **dict(term.params))
 
 
 def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:
-    """Total objective and each term's unweighted value."""
-    values = {t.name: TERMS[t.name](r, **dict(t.params)) for t in cfg.terms}
-    total = float(sum(t.weight * values[t.name] for t in cfg.terms))
+    """Total objective and each term's unweighted value (by ``Term.key``)."""
+    values = {t.key: evaluate_term(r, t, cfg) for t in cfg.terms}
+    total = float(sum(t.weight * values[t.key] for t in cfg.terms))
     return total, values
 
 
-def knee_target_deg(cfg: ObjectiveConfig) -> float:
-    for t in cfg.terms:
-        if t.name == "knee_peak":
-            return float(dict(t.params).get("target_deg", 20.0))
-    return 20.0
+def constraint_measures(r: Rollout, cfg: ObjectiveConfig) -> dict[str, float | None]:
+    """Each constraint's measure, mean over the scored cycles (deg or m; none without a cycle)."""
+    out = {}
+    for t in cfg.constraints:
+        p = dict(t.params)
+        v = cycle_measure(r, p["coordinate"], p["measure"])[-cfg.scored_cycles:] if r.cycle_bounds() else np.zeros(0)
+        out[t.key] = float(np.mean(v)) if v.size else None
+    return out
+
+
+def describe(term: Term) -> str:
+    """A constraint in words, e.g. "knee_angle_r minimum at least -20 deg"."""
+    p = dict(term.params)
+    unit = "m" if p["coordinate"] in C.TRANSLATIONS else "deg"
+    tol = f" (tolerance {p['tolerance']:g} {unit})" if p.get("tolerance") else ""
+    return f"{p['coordinate']} {p['measure']} {p['bound'].replace('_', ' ')} {p['limit']:g} {unit}{tol}"

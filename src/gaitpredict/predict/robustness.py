@@ -1,6 +1,6 @@
 """Robustness of a prediction (Bonis et al.): re-simulate the best candidate from start phases
-drawn uniformly within +-jitter of the optimised one; count how many walk N cycles and in how
-many of those the knee constraint holds."""
+drawn uniformly within +-jitter of the optimised one; count how many walk the scenario's cycles and
+in how many of those every constraint of its objective holds."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 
 from gaitpredict.errors import GaitError
 from gaitpredict.predict import evaluate as E
-from gaitpredict.predict.objective import knee_target_deg
+from gaitpredict.predict.objective import describe
 from gaitpredict.predict.run import load_config
 from gaitpredict.rundir import check_writable, save_npz
 
@@ -28,24 +28,25 @@ def robustness(run_dir: Path, executor, *, n: int = 100, jitter: float = 0.02, s
         vector = np.array(pred["vector"], dtype=float)
     except (KeyError, TypeError, ValueError):
         vector = np.zeros(0)
-    if vector.shape != (E.space_of(cfg.scenario).size,) or not np.isfinite(vector).all():
-        raise GaitError(f"{run_dir / 'prediction.json'}: vector of {E.space_of(cfg.scenario).size} finite numbers "
+    if vector.shape != (cfg.scenario.space.size,) or not np.isfinite(vector).all():
+        raise GaitError(f"{run_dir / 'prediction.json'}: vector of {cfg.scenario.space.size} finite numbers "
                         f"expected, found shape {vector.shape}")
     offsets = np.random.default_rng(np.random.SeedSequence([seed, 7])).uniform(-jitter, jitter, n)
-    # Keep the 13th gait cycle of every run for the Figure-1 plot.
-    tasks = [(cfg.scenario, vector, float(o), FIGURE_CYCLE) for o in offsets]
+    # Keep the Figure-1 cycle (the 13th, or the last of a shorter walk) of every run.
+    keep = min(FIGURE_CYCLE, cfg.scenario.objective.cycles - 1)
+    tasks = [(cfg.scenario, vector, float(o), keep) for o in offsets]
     results = executor.map(E.evaluate_task, tasks)
     cycles = np.array([r["cycle"] if r["success"] and r.get("cycle") is not None else np.full((101, 29), np.nan)
                        for r in results])
     save_npz(run_dir / "robustness_cycles.npz", cycles=cycles, offsets=offsets,
              success=np.array([r["success"] for r in results]))
-    target = knee_target_deg(cfg.scenario.objective)
     walked = [r for r in results if r["success"]]
-    held = [r for r in walked if r["knee_peak_last10_deg"] <= target + 1e-9]
-    out = {"n": n, "jitter": jitter, "seed": seed, "walked_15_cycles": len(walked), "knee_constraint_held": len(held),
-           "knee_target_deg": target, "offsets": offsets.tolist(),
+    held = [r for r in walked if r["constraints_met"]]
+    out = {"n": n, "jitter": jitter, "seed": seed, "cycles": cfg.scenario.objective.cycles, "walked": len(walked),
+           "constraints_held": len(held), "constraints": [describe(t) for t in cfg.scenario.objective.constraints],
+           "offsets": offsets.tolist(),
            "per_run": [{"offset": float(o), "success": r["success"], "cycles": r["cycles"], "failure": r["failure"],
-                        "knee_peak_last10_deg": r["knee_peak_last10_deg"]} for o, r in zip(offsets, results)]}
+                        "constraints": r["constraints"], "constraints_met": r["constraints_met"]}
+                       for o, r in zip(offsets, results)]}
     E.save_json(run_dir / "robustness.json", out)
     return out
-

@@ -32,7 +32,7 @@ from gaitpredict.config import NON_NEGATIVE, at_least, between, checked, one_of,
 from gaitpredict.errors import GaitError
 from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
-from gaitpredict.predict.objective import knee_target_deg
+from gaitpredict.predict import objective as O
 from gaitpredict.provenance import git_hash
 from gaitpredict.rundir import atomic_path, problem_hash, save_npz, truncate_lines, write_json
 
@@ -116,7 +116,7 @@ class PredictionRun:
 
     def __init__(self, cfg: PredictConfig, run_dir: Path):
         self.cfg, self.run_dir = cfg, Path(run_dir)
-        self.space = E.space_of(cfg.scenario)
+        self.space = cfg.scenario.space
         self.lo, self.hi = self.space.bounds()
         self.offsets = phase_offsets(cfg)
 
@@ -246,8 +246,8 @@ class PredictionRun:
         if not resume or not csv_path.is_file():
             with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as f:
                 csv.writer(f).writerow(["generation", "restart", "evaluations", "best_objective", "gen_best",
-                                        "gen_median", "success_rate", "best_failure", "best_knee_peak",
-                                        "gen_best_failure_term", "gen_best_knee_term", "wall_s"])
+                                        "gen_median", "success_rate", "best_failure", "best_constraints",
+                                        "gen_best_failure_term", "gen_best_constraints", "wall_s"])
         bar = None
         if progress:
             from tqdm import tqdm
@@ -299,26 +299,28 @@ class PredictionRun:
                 if replaying:
                     continue
                 st.wall_s += time.perf_counter() - t0
-                gb = results[i]["phases"][0]["terms"]
+                gb, best = results[i]["phases"][0], st.best_summary["phases"][0]
                 success = float(np.mean([r["success_rate"] for r in results]))
                 with open(csv_path, "a", newline="") as f:
                     csv.writer(f).writerow([
                         st.generation, st.restart, st.evaluations, round(st.best_objective, 6), round(objs[i], 6),
                         round(float(np.median(objs)), 6), round(success, 4),
-                        round(st.best_summary["phases"][0]["terms"].get("failure", float("nan")), 6),
-                        round(st.best_summary["phases"][0]["terms"].get("knee_peak", float("nan")), 4),
-                        round(gb.get("failure", float("nan")), 6), round(gb.get("knee_peak", float("nan")), 4),
+                        round(best["terms"].get("failure", float("nan")), 6), round(self._constraints(best), 4),
+                        round(gb["terms"].get("failure", float("nan")), 6), round(self._constraints(gb), 4),
                         round(st.wall_s, 2)])
                 self.save_state(st)
                 if bar is not None:
                     bar.update(1)
-                    knee = st.best_summary["phases"][0]["knee_peak_last10_deg"]
-                    bar.set_postfix(best=f"{st.best_objective:.3f}", success=f"{100 * success:.0f}%",
-                                    knee="-" if knee is None else f"{knee:.1f}deg")
+                    bar.set_postfix(best=f"{st.best_objective:.3f}", success=f"{100 * success:.0f}%", **{
+                        k.replace(" ", "_"): "-" if v is None else f"{v:.1f}" for k, v in best["constraints"].items()})
         finally:
             if bar is not None:
                 bar.close()
         return st
+
+    def _constraints(self, summary: dict) -> float:
+        """The summed constraint terms of a candidate's summary (deg or m beyond the limits)."""
+        return float(sum(summary["terms"].get(t.key, float("nan")) for t in self.cfg.scenario.objective.constraints))
 
     def _replayed(self, st: SearchState, saved: dict) -> None:
         """After the replay: the search must stand where it was saved; the best candidate's summary
@@ -352,19 +354,25 @@ class PredictionRun:
         write_csv(self.run_dir / "prediction.csv", rollout.time_s, coords)
         ref_q = ctx.reference.targets(rollout.start_phase + rollout.time_s / rollout.period_s)
         write_mot(self.run_dir / "reference.mot", rollout.time_s, ref_q, name=f"gaitpredict reference {ctx.reference.name}")
-        knee = rollout.peak_knee_flexion_deg("r")
+        objective, final = scen.objective, E.summarise(rollout, scen)
         pred = {
+            "scenario": scen.name, "title": scen.title,
             "objective": st.best_objective, "objective_reevaluated": again["objective"], "reproduced": reproduced,
             "terms": st.best_summary["phases"][0]["terms"], "generations": st.generation,
             "evaluations": st.evaluations, "search_wall_s": round(st.wall_s, 1), "restarts": st.restart,
             "parameters": self.space.size, "labels": self.space.labels(), "vector": vector.tolist(),
             "cycles_completed": rollout.cycles_completed, "success": rollout.success,
-            "failure": rollout.failure or None, "knee_target_deg": knee_target_deg(scen.objective),
-            "knee_peak_per_cycle_deg": [round(float(k), 3) for k in knee],
-            "knee_peak_last10_deg": float(np.mean(knee[-10:])) if knee.size else None,
+            "failure": rollout.failure or None, "cycles_target": objective.cycles,
+            "scored_cycles": objective.scored_cycles, "constraints_met": final["constraints_met"],
+            "constraints": [{"term": t.key, "description": O.describe(t), "violation": final["terms"][t.key],
+                             "mean_scored": final["constraints"][t.key],
+                             "per_cycle": [round(float(v), 3) for v in O.cycle_measure(
+                                 rollout, dict(t.params)["coordinate"], dict(t.params)["measure"])]}
+                            for t in objective.constraints],
             "robust_phases": self.cfg.robust_phases,
             "realism": realism.summary(rollout, ctx.reference, threshold_n=scen.sim.contact_threshold_n,
-                                       skip=max(rollout.cycles_completed - 10, 0), model=ctx.sim.model),
+                                       skip=max(rollout.cycles_completed - objective.scored_cycles, 0),
+                                       model=ctx.sim.model),
         }
         write_json(self.run_dir / "prediction.json", pred)
         if not reproduced:

@@ -67,8 +67,9 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     reference = E.load_reference(cfg.scenario.reference)
     fig_dir = run_dir / "figures"
     fig_dir.mkdir(exist_ok=True)
-    target = pred["knee_target_deg"]
-    space = E.space_of(cfg.scenario)
+    scen = cfg.scenario
+    space = scen.space
+    model = skeleton.load_model(scen.sim.model, scen.sim.condition.body())
 
     ref_cycle = compensation.reference_cycle(reference)
     k13 = 12 if len(rollout.cycle_bounds()) > 12 else len(rollout.cycle_bounds()) - 1
@@ -80,29 +81,29 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     names = [c.name for c in space.coordinates] + [n for n in plots.MAIN_COORDINATES
                                                      if n not in [c.name for c in space.coordinates]]
     figures = [(plots.plot_figure1(ref_cycle, preds, names, fig_dir / "figure1.png",
-                                   c1=[c for c in c1_cycles], knee_target_deg=target,
+                                   c1=[c for c in c1_cycles], limits=_limits(scen),
                                    cycle_label=_ordinal(k13 + 1) if k13 >= 0 else "first"),
                 f"Figure 1: joint angles during the {_ordinal(k13 + 1)} gait cycle; green C0 reference, red every successful "
                 "robustness prediction" + (", blue C1" if c1_cycles else ""))]
     figures.append((plots.plot_convergence(run_dir / "generations.csv", fig_dir / "convergence.png"),
                     "CMA-ES convergence: best and median objective per generation, and each term"))
-    ref_peak = float(np.degrees(-ref_cycle[:, C.index("knee_angle_r")].min()))
-    figures.append((plots.plot_knee_per_cycle(pred["knee_peak_per_cycle_deg"], ref_peak, target,
-                                              fig_dir / "knee_per_cycle.png"),
-                    "Right-knee peak flexion in every gait cycle of the best prediction"))
+    constraints = _constraint_rows(scen, pred, ref_cycle)
+    if constraints:
+        figures.append((plots.plot_constraints_per_cycle(constraints, fig_dir / "constraints_per_cycle.png"),
+                        "Each constraint's measure in every gait cycle of the best prediction"))
     bounds = rollout.cycle_bounds()
     if bounds:
         a, b = bounds[k13]
-        bw = realism.body_weight_n(skeleton.load_model(cfg.scenario.sim.model))
+        bw = realism.body_weight_n(model)
         g = rollout.grf_vertical_n[a:b + 1] / bw
         grid = np.linspace(0, 1, 101)
         s = np.linspace(0, 1, g.shape[0])
         sim_bw = np.stack([np.interp(grid, s, g[:, 0]), np.interp(grid, s, g[:, 1])], axis=1)
         figures.append((plots.plot_grf(sim_bw, measured_grf(), fig_dir / "grf.png"),
                         "Vertical ground reaction force over the gait cycle: simulated vs measured (C0, right foot)"))
-    real = pred.get("realism") or realism.summary(rollout, reference, threshold_n=cfg.scenario.sim.contact_threshold_n,
-                                                  skip=max(rollout.cycles_completed - 10, 0),
-                                                  model=skeleton.load_model(cfg.scenario.sim.model))
+    scored = scen.objective.scored_cycles
+    real = pred.get("realism") or realism.summary(rollout, reference, threshold_n=scen.sim.contact_threshold_n,
+                                                  skip=max(rollout.cycles_completed - scored, 0), model=model)
     real_rows = realism_rows(real)
     if SHIPPED_TRAINING_CURVE.is_file() and cfg.scenario.policy == "shipped":
         figures.append((SHIPPED_TRAINING_CURVE, "Training curves of the shipped policy"))
@@ -112,8 +113,8 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
         from gaitpredict.report.video import render_frames, write_video
 
         ref_qpos = _reference_qpos(reference, rollout)
-        frames = render_frames([rollout.qpos, ref_qpos], rollout.dt_s, model_cfg=cfg.scenario.sim.model,
-                               max_seconds=8.0)
+        frames = render_frames([rollout.qpos, ref_qpos], rollout.dt_s, model_cfg=scen.sim.model,
+                               body=scen.sim.condition.body(), max_seconds=8.0)
         write_video(frames, run_dir / "video.webm")
         write_video(frames, run_dir / "video.mp4")
         write_video(frames[::2], run_dir / "video.gif", fps=15)
@@ -130,18 +131,21 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
                 for r in compensation.compensations(best_cycle, ref_cycle)]
         comp.sort(key=lambda r: -abs(r["range change"]) * (1 if r["unit"] == "deg" else 100))
     summary = [
-        {"item": "reference cycle", "value": cfg.scenario.reference},
-        {"item": "policy", "value": cfg.scenario.policy},
-        {"item": "modification space", "value": f"{cfg.scenario.preset}: {pred['parameters']} parameters"},
+        {"item": "scenario", "value": f"{scen.name}: {scen.title}"},
+        {"item": "reference cycle", "value": scen.reference},
+        {"item": "policy", "value": scen.policy},
+        {"item": "modification space", "value": f"{pred['parameters']} parameters "
+                                                  f"({', '.join(c.name for c in space.coordinates)})"},
         {"item": "objective (stored / re-simulated)", "value": f"{pred['objective']:.6g} / {pred['objective_reevaluated']:.6g}"},
         *({"item": f"term {k}", "value": f"{v:.6g}"} for k, v in pred["terms"].items()),
-        {"item": "gait cycles walked", "value": pred["cycles_completed"]},
-        {"item": "right-knee peak flexion, mean of last 10 cycles",
-         "value": f"{pred['knee_peak_last10_deg']:.2f} deg (target {target:.0f} deg; C0 {ref_peak:.1f} deg)"
-         if pred["knee_peak_last10_deg"] is not None else "n/a"},
-        {"item": "robustness", "value": (f"{rob['walked_15_cycles']}/{rob['n']} walked 15 cycles (start phase "
-                                         f"+-{100 * rob['jitter']:.0f} %); knee constraint held in "
-                                         f"{rob['knee_constraint_held']}") if rob else "not run"},
+        {"item": "gait cycles walked", "value": f"{pred['cycles_completed']} of {scen.objective.cycles}"},
+        *({"item": f"constraint: {c['description']}", "value": (
+            f"{c['mean']:.2f} {c['unit']} (mean of the last {scored} cycles; reference {c['reference']:.2f}): "
+            + ("met" if c["violation"] == 0 else f"NOT met, {c['violation']:.2f} {c['unit']} beyond")
+            if c["mean"] is not None else "n/a")} for c in constraints),
+        {"item": "robustness", "value": (f"{rob['walked']}/{rob['n']} walked {rob['cycles']} cycles (start phase "
+                                         f"+-{100 * rob['jitter']:.0f} %); every constraint held in "
+                                         f"{rob['constraints_held']}") if rob else "not run"},
         {"item": "robust objective phases", "value": cfg.robust_phases},
         {"item": "generations / evaluations", "value": f"{pred['generations']} / {pred['evaluations']}"},
         {"item": "search time", "value": f"{pred['search_wall_s']:.0f} s"},
@@ -155,13 +159,14 @@ table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;paddi
 td:first-child,th:first-child{{text-align:left}}img{{max-width:100%}}figure{{margin:1em 0}}
 figcaption{{color:#555;font-size:13px}}</style>
 </head><body>
-<h1>Stiff-knee gait prediction</h1>
-<p>Predicted gait of the C0 subject with the right knee's flexion limited to {target:.0f} deg, by forward
+<h1>Gait prediction: {html.escape(scen.title)}</h1>
+<p>Predicted gait of the subject under the condition of scenario <b>{html.escape(scen.name)}</b>, by forward
 simulation: CMA-ES over the control points of the reference curves, each candidate walked by the learned
-balance policy. Angles in degrees, gait2392 sign conventions (knee flexion negative).</p>
+balance policy, which was never trained on this condition. Angles in degrees, gait2392 sign conventions
+(knee flexion negative).</p>
 <h2>Summary</h2>{_table(summary)}
 <h2>Plots</h2>{"".join(_img(p, cap) for p, cap in figures)}
-<h2>Realism of the predicted walk (last 10 cycles; {"human-like" if real["human_like"] else "not human-like"})</h2>
+<h2>Realism of the predicted walk (last {scored} cycles; {"human-like" if real["human_like"] else "not human-like"})</h2>
 <p>Contact: vertical force above {cfg.scenario.sim.contact_threshold_n:.0f} N. Human walking: no flight phase,
 double support about 20 %, stance about 60 %, vertical GRF 1.0-1.3 BW in a double hump, one contact per foot per
 stride.</p>{_table(real_rows)}
@@ -175,6 +180,34 @@ stride.</p>{_table(real_rows)}
 </body></html>"""
     out = run_dir / "report.html"
     return write_text(out, body)
+
+
+def _limits(scen) -> dict[str, list[tuple[str, float]]]:
+    """Per coordinate, the limits the scenario sets (deg or m): its constraints and its devices' stops."""
+    out: dict[str, list[tuple[str, float]]] = {}
+    for t in scen.objective.constraints:
+        p = dict(t.params)
+        if p["measure"] != "range":
+            out.setdefault(p["coordinate"], []).append((p["bound"].replace("_", " ") + f" {p['limit']:g}", p["limit"]))
+    for name, (lo, hi) in scen.sim.condition.limits_deg().items():
+        for label, v in (("stop", lo), ("stop", hi)):
+            if np.isfinite(v) and (label, v) not in out.get(name, []):
+                out.setdefault(name, []).append((label, v))
+    return out
+
+
+def _constraint_rows(scen, pred: dict, ref_cycle: np.ndarray) -> list[dict]:
+    """The prediction's constraints with their limit, unit and the reference cycle's value."""
+    rows = []
+    for t, c in zip(scen.objective.constraints, pred.get("constraints", [])):
+        p = dict(t.params)
+        j = C.index(p["coordinate"])
+        q = ref_cycle[:, j] if p["coordinate"] in C.TRANSLATIONS else np.degrees(ref_cycle[:, j])
+        ref = {"peak": q.max(), "minimum": q.min(), "range": np.ptp(q)}[p["measure"]]
+        rows.append({"description": c["description"], "per_cycle": c["per_cycle"], "limit": p["limit"],
+                     "reference": float(ref), "mean": c["mean_scored"], "violation": c["violation"],
+                     "unit": "m" if p["coordinate"] in C.TRANSLATIONS else "deg"})
+    return rows
 
 
 def _read(path: Path, load):

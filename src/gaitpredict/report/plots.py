@@ -66,11 +66,13 @@ def _save(fig, path, *, tight: bool = True) -> Path:
 
 
 def plot_figure1(reference: np.ndarray, predictions: np.ndarray, names: list[str], path, *,
-                 c1: list[np.ndarray] = (), knee_target_deg: float | None = None, cycle_label: str = "13th") -> Path:
+                 c1: list[np.ndarray] = (), limits: dict[str, list[tuple[str, float]]] | None = None,
+                 cycle_label: str = "13th") -> Path:
     """Figure 1 of Bonis et al., extended: joint angles during one gait cycle (deg, or m).
 
     ``reference`` (101 x 29): the C0 cycle (green); ``predictions`` (n x 101 x 29): each successful
-    prediction (red, NaN rows skipped); ``c1``: optional measured C1 cycles (blue)."""
+    prediction (red, NaN rows skipped); ``c1``: optional measured C1 cycles (blue); ``limits``: per
+    coordinate, the (label, value) of each limit of the scenario (dashed; deg or m)."""
     x = np.linspace(0, 100, reference.shape[0])
     ncol = 4
     nrow = int(np.ceil(len(names) / ncol))
@@ -85,8 +87,9 @@ def plot_figure1(reference: np.ndarray, predictions: np.ndarray, names: list[str
         for k, c in enumerate(c1):
             ax.plot(x, scale * c[:, j], color="tab:blue", lw=1.2, label="C1" if k == 0 else None)
         ax.plot(x, scale * reference[:, j], color="tab:green", lw=2, label="C0")
-        if knee_target_deg is not None and name == "knee_angle_r":
-            ax.axhline(-knee_target_deg, color="k", ls="--", lw=1, label=f"limit {knee_target_deg:.0f} deg flexion")
+        for label, value in (limits or {}).get(name, ()):
+            ax.axhline(value, color="k", ls="--", lw=1, label="limit")
+            ax.annotate(label, (100, value), fontsize=7, ha="right", va="bottom")
         ax.set_title(name, fontsize=10)
         ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
@@ -120,9 +123,9 @@ def plot_convergence(csv_path, path) -> Path:
     axes[1].plot(g, [float(r["best_failure"]) for r in rows], label="best so far")
     axes[1].set_title("failure term (0 = walks all cycles)")
     axes[1].legend()
-    axes[2].plot(g, [float(r["gen_best_knee_term"]) for r in rows], label="generation best")
-    axes[2].plot(g, [float(r["best_knee_peak"]) for r in rows], label="best so far")
-    axes[2].set_title("knee term: deg above target")
+    axes[2].plot(g, [float(r["gen_best_constraints"]) for r in rows], label="generation best")
+    axes[2].plot(g, [float(r["best_constraints"]) for r in rows], label="best so far")
+    axes[2].set_title("constraints: beyond their limits (deg or m)")
     axes[2].legend()
     for ax in axes:
         ax.set_xlabel("generation")
@@ -130,16 +133,18 @@ def plot_convergence(csv_path, path) -> Path:
     return _save(fig, path)
 
 
-def plot_knee_per_cycle(peaks_deg: list[float], reference_peak_deg: float, target_deg: float, path) -> Path:
-    """Right-knee peak flexion of every gait cycle of the simulation."""
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    ax.plot(np.arange(1, len(peaks_deg) + 1), peaks_deg, "o-", color="tab:red", label="prediction")
-    ax.axhline(reference_peak_deg, color="tab:green", label="C0 reference")
-    ax.axhline(target_deg, color="k", ls="--", label="target")
-    ax.set_xlabel("gait cycle")
-    ax.set_ylabel("peak right-knee flexion (deg)")
-    ax.legend()
-    ax.grid(alpha=0.3)
+def plot_constraints_per_cycle(constraints: list[dict], path) -> Path:
+    """Each constraint's measure in every gait cycle of the simulation, its limit and the
+    reference's value (``constraints``: dicts with description, per_cycle, limit, reference)."""
+    fig, axes = plt.subplots(1, len(constraints), figsize=(7 * len(constraints), 3.4), squeeze=False)
+    for ax, c in zip(axes[0], constraints):
+        ax.plot(np.arange(1, len(c["per_cycle"]) + 1), c["per_cycle"], "o-", color="tab:red", label="prediction")
+        ax.axhline(c["reference"], color="tab:green", label="reference")
+        ax.axhline(c["limit"], color="k", ls="--", label="limit")
+        ax.set_title(c["description"], fontsize=10)
+        ax.set_xlabel("gait cycle")
+        ax.legend()
+        ax.grid(alpha=0.3)
     return _save(fig, path)
 
 

@@ -32,6 +32,7 @@ from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.errors import ConfigError
 from gaitpredict.model import skeleton
 from gaitpredict.sim import reference
+from gaitpredict.sim.condition import Condition, ConditionConfig
 
 _SENS_GRF = {"r": 0, "l": 4}  # found, fx, fy, fz per foot: net force of the foot on the floor (world)
 _SENS_VERTICAL = [_SENS_GRF["r"] + 2, _SENS_GRF["l"] + 2]  # vertical (world y) force columns
@@ -44,7 +45,7 @@ _SENS_FORCE = [[_SENS_GRF[f] + 1 + k for k in range(3)] for f in "rl"]
 
 @checked(control_substeps=at_least(1), max_correction_rad=between(0.0, 1.5), contact_threshold_n=POSITIVE,
          min_swing_s=NON_NEGATIVE, min_pelvis_height_m=NON_NEGATIVE, max_speed=POSITIVE, max_stall_strides=POSITIVE,
-         knee_brace_stiffness_s=POSITIVE, scan_intervals=at_least(1))
+         scan_intervals=at_least(1))
 @dataclass(frozen=True)
 class SimConfig:
     """Simulation settings."""
@@ -65,18 +66,13 @@ class SimConfig:
     #: Give up ("stalled") when no right heel strike happens for this many reference stride times
     #: (plus one stride, to allow for a start mid-cycle).
     max_stall_strides: float = 2.0
-    #: Right-knee brace: knee flexion stops at this angle (deg), a stiff joint limit; None: no brace.
-    knee_brace_deg: float | None = None
-    #: Time constant of the brace's stop (s; MuJoCo solref): penetration under load below 1 deg.
-    knee_brace_stiffness_s: float = 0.005
+    #: Devices and impairments applied to the body (``sim.condition``); empty: none.
+    condition: ConditionConfig = field(default_factory=ConditionConfig)
     #: Control intervals per scan of the gait events in ``Simulator.run`` (speed only: the
     #: outcome is identical for any value).
     scan_intervals: int = 8
 
     def __post_init__(self):
-        if self.knee_brace_deg is not None and not 0.0 < self.knee_brace_deg < 120.0:
-            raise ConfigError(f"knee_brace_deg: expected a knee flexion angle in (0, 120) deg or none, "
-                              f"found {self.knee_brace_deg}")
         if self.scan_intervals < 1 or self.control_substeps < 1:
             raise ConfigError("scan_intervals and control_substeps: expected at least 1")
 
@@ -102,6 +98,8 @@ class Rollout:
     grf_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     cop_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     grf_torque_nm: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    #: Integral over time of the summed squared joint torques (N^2 m^2 s).
+    torque_sq_sum_nm2_s: float = 0.0
 
     @property
     def success(self) -> bool:
@@ -124,7 +122,7 @@ class Rollout:
                                               self.failure_time_s, self.torque_abs_sum_nm_s, self.steps]),
                             failure=np.array(self.failure), heel_r=np.array(self.heel_strikes_s["r"]),
                             heel_l=np.array(self.heel_strikes_s["l"]), grf_n=self.grf_n, cop_m=self.cop_m,
-                            grf_torque_nm=self.grf_torque_nm)
+                            grf_torque_nm=self.grf_torque_nm, torque_sq=np.array(self.torque_sq_sum_nm2_s))
 
     @staticmethod
     def load(path) -> Rollout:
@@ -136,6 +134,8 @@ class Rollout:
                     raise GaitError(f"{path}: expected a Rollout .npz")
                 sp, per, dt, cyc, ft, tq, n = z["scalars"]
                 loads = {k: z[k] for k in ("grf_n", "cop_m", "grf_torque_nm") if k in z.files}
+                if "torque_sq" in z.files:
+                    loads["torque_sq_sum_nm2_s"] = float(z["torque_sq"])
                 return Rollout(float(sp), float(per), float(dt), int(cyc), str(z["failure"]), float(ft),
                                {"r": z["heel_r"].tolist(), "l": z["heel_l"].tolist()}, z["qpos"], z["grf"],
                                float(tq), int(n), **loads)
@@ -175,17 +175,6 @@ def heading_yaw(qpos: np.ndarray) -> np.ndarray:
 
 #: Model fields a condition changes, per simulation (a group's batch holds a copy for each).
 _CONDITION_FIELDS = ("jnt_range", "jnt_solref", "actuator_forcerange", "body_mass", "body_inertia")
-
-
-@dataclass(frozen=True)
-class Condition:
-    """What is applied to the body, on top of the model: joint stops (joint, lower, upper; qpos
-    units, rad), torque limits (actuated joint, fraction of the model's limit) and segment masses
-    (body, factor of its mass; its inertia scales alike)."""
-
-    stops: tuple[tuple[str, float, float], ...] = ()
-    torque_scale: tuple[tuple[str, float], ...] = ()
-    mass_scale: tuple[tuple[str, float], ...] = ()
 
 
 _FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -301,9 +290,9 @@ class Simulator:
 
     def __init__(self, cfg: SimConfig = SimConfig(), _slot: tuple[_Physics, int] | None = None):
         self.cfg = cfg
-        # its own model (the brace edits it) and data: alone, they are the physics; in a group, the
-        # reset's workspace, the group's batch stepping one shared model with this one's joint limits
-        self.model = copy.deepcopy(skeleton.load_model(cfg.model))
+        # its own model (the condition edits it) and data: alone, they are the physics; in a group,
+        # the reset's workspace, the group's batch stepping one shared model with this one's limits
+        self.model = copy.deepcopy(skeleton.load_model(cfg.model, cfg.condition.body()))
         self.data = mujoco.MjData(self.model)
         self._physics, self._slot = (_OwnData(self.model, self.data), 0) if _slot is None else _slot
         self.dt = self.model.opt.timestep
@@ -316,49 +305,40 @@ class Simulator:
         # computed in the last physics step: pelvis orientation, servo torques.
         p, i = self._physics, self._slot
         self._qpos, self._qvel, self._pelvis_xmat, self._servo_torque = p.qpos[i], p.qvel[i], p.xmat[i, 1], p.force[i]
-        self._knee = self.model.joint("knee_angle_r").id
         # columns of each foot's torque (3) then centre of pressure (3)
         self._sens_point = np.array([[self.model.sensor(f"grf_point_{f}").adr[0] + k for k in range(3)] for f in "rl"])
         # the model's own joint limits, torque limits and masses: conditions are applied on top
         m = self.model
         self._base = {k: getattr(m, k).copy() for k in _CONDITION_FIELDS}
-        self._brace_deg, self._condition = cfg.knee_brace_deg, Condition()
+        # the scenario's condition, always applied; and the one ``set_condition`` adds on top
+        self._fixed, self._condition = cfg.condition.runtime(), Condition()
+        #: The reference state starts this much higher (m): a raised sole must not start in the floor.
+        self._start_lift = max(cfg.condition.sole.metres)
         self._apply_condition()
 
     @staticmethod
     def group(cfg: SimConfig, n: int) -> list[Simulator]:
         """``n`` simulators whose control intervals can run in one MuJoCo call (``advance_group``)."""
-        physics = _Batch(skeleton.load_model(cfg.model), n)
+        physics = _Batch(skeleton.load_model(cfg.model, cfg.condition.body()), n)
         return [Simulator(cfg, (physics, i)) for i in range(n)]
 
-    def set_knee_brace(self, flexion_deg: float | None) -> None:
-        """Brace the right knee: flexion stops at ``flexion_deg`` (None: the anatomical range)."""
-        self._brace_deg = flexion_deg
-        self._apply_condition()
-
     def set_condition(self, condition: Condition) -> None:
-        """Apply ``condition`` (joint stops, torque limits, added masses) from the next run on,
-        replacing the previous one; the knee brace stays as set."""
+        """Apply ``condition`` (joint stops, torque limits, mass factors) from the next run on, on
+        top of the config's and replacing the previous one."""
         self._condition = condition
         self._apply_condition()
 
     def _apply_condition(self) -> None:
-        m, c = self.model, self._condition
+        m, c = self.model, self._condition.then(self._fixed)
         for k in _CONDITION_FIELDS:
             getattr(m, k)[:] = self._base[k]
-        stiff = (self.cfg.knee_brace_stiffness_s, 1.0)
-        for name, lo, hi in c.stops:
+        for name, lo, hi, stiffness_s in c.stops:  # each narrows what the ones before left
             j = m.joint(name).id
-            base = self._base["jnt_range"][j]
-            m.jnt_range[j] = (max(lo, base[0]), min(hi, base[1]))
-            m.jnt_solref[j] = stiff
-        if self._brace_deg is not None:
-            j = self._knee
-            m.jnt_range[j, 0] = max(-math.radians(self._brace_deg), m.jnt_range[j, 0])  # < 0 in flexion
-            m.jnt_solref[j] = stiff
-        for name, scale in c.torque_scale:
+            m.jnt_range[j] = (max(lo, m.jnt_range[j, 0]), min(hi, m.jnt_range[j, 1]))
+            m.jnt_solref[j] = (stiffness_s, 1.0)
+        for name, neg, pos in c.torque_scale:
             a = m.actuator(name).id
-            m.actuator_forcerange[a] = self._base["actuator_forcerange"][a] * scale
+            m.actuator_forcerange[a] *= (neg, pos)
         for body, scale in c.mass_scale:
             b = m.body(body).id
             m.body_mass[b] = self._base["body_mass"][b] * scale
@@ -378,6 +358,8 @@ class Simulator:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos[0]
         self.data.qvel[:] = qvel[0]
+        if self._start_lift:
+            self.data.qpos[1] += self._start_lift
 
     def observation(self, ref_q: np.ndarray, phase: float, out: np.ndarray | None = None,
                     ref_pelvis: np.ndarray | None = None) -> np.ndarray:
@@ -633,6 +615,7 @@ class Simulator:
                        grf_n=-self.sens_log[:n][:, _SENS_FORCE], cop_m=self.sens_log[:n][:, self._sens_point + 3],
                        grf_torque_nm=-self.sens_log[:n][:, self._sens_point],
                        torque_abs_sum_nm_s=float(np.abs(self.torque_log[:n // sub]).sum() * sub * self.dt),
+                       torque_sq_sum_nm2_s=float(np.square(self.torque_log[:n // sub]).sum() * sub * self.dt),
                        steps=n)
 
     def run(self, curves: CurveSet, *, start_phase: float = 0.0, cycles: int = 15, policy=None,

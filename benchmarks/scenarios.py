@@ -1,0 +1,78 @@
+"""Full predictions of every built-in scenario with the shipped policy, for docs/prediction.md.
+
+Each scenario runs as ``gaitpredict predict --scenario NAME --run-dir RUNS/NAME`` (its default
+budget, robustness over 100 start phases, the report), one after the other; a finished run is kept
+and an interrupted one resumed. Then each run's figures go to docs/results/scenarios/NAME.json:
+prediction, robustness, realism and the compensations of the 13th cycle against the reference.
+
+  .venv/bin/python benchmarks/scenarios.py [--runs runs/scenarios] [--only NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict.predict import compensation
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict.run import load_config
+from gaitpredict.rundir import write_json
+from gaitpredict.scenarios import files
+from gaitpredict.sim.simulator import Rollout
+
+OUT = Path(__file__).parents[1] / "docs" / "results" / "scenarios"
+
+
+def run(name: str, run_dir: Path) -> float:
+    """Predict ``name`` into ``run_dir`` (resuming an interrupted run); the wall time (s)."""
+    if (run_dir / "report.html").is_file():
+        return float("nan")
+    cmd = [sys.executable, "-m", "gaitpredict.cli", "predict"]
+    cmd += ["--resume", str(run_dir)] if (run_dir / "state.npz").is_file() else ["--scenario", name, "--run-dir",
+                                                                                 str(run_dir)]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    return time.perf_counter() - t0
+
+
+def summary(name: str, run_dir: Path, wall_s: float) -> dict:
+    cfg = load_config(run_dir)
+    pred = E.load_json(run_dir / "prediction.json")
+    rob = E.load_json(run_dir / "robustness.json")
+    rollout = Rollout.load(run_dir / "best_rollout.npz")
+    ref = compensation.reference_cycle(E.load_reference(cfg.scenario.reference))
+    bounds = rollout.cycle_bounds()
+    k = min(12, len(bounds) - 1)
+    comp = compensation.compensations(compensation.cycle_coordinates(rollout, k), ref) if k >= 0 else []
+    return {
+        "scenario": name, "title": cfg.scenario.title, "run": str(run_dir),
+        "walked": f"{pred['cycles_completed']} of {pred['cycles_target']}", "success": pred["success"],
+        "failure": pred["failure"], "objective": pred["objective"], "terms": pred["terms"],
+        "constraints_met": pred["constraints_met"], "constraints": pred["constraints"],
+        "robustness": {"n": rob["n"], "walked": rob["walked"], "constraints_held": rob["constraints_held"]},
+        "generations": pred["generations"], "evaluations": pred["evaluations"], "search_wall_s": pred["search_wall_s"],
+        "command_wall_s": None if np.isnan(wall_s) else round(wall_s, 1),
+        "realism": {k2: pred["realism"].get(k2) for k2 in ("human_like", "mean", "checks")},
+        "compensation_cycle": k + 1, "compensations": comp,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", default="runs/scenarios")
+    ap.add_argument("--only", nargs="*", default=None)
+    args = ap.parse_args()
+    for name in args.only or files.builtin_names():
+        run_dir = Path(args.runs) / name
+        wall = run(name, run_dir)
+        write_json(OUT / f"{name}.json", summary(name, run_dir, wall))
+        print(f"{name}: {OUT / f'{name}.json'}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

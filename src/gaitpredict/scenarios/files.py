@@ -1,0 +1,178 @@
+"""Scenario files: TOML in, a validated ``Scenario`` out, and back.
+
+The reader walks the ``Scenario`` dataclasses: every table and key must be a field (an unknown key
+is an error with a did-you-mean), every value is converted by its annotation (TOML integers stand
+for floats, arrays for tuples, arrays of tables for lists of sections) and validated by the
+dataclass's rules. Every error is one line naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import re
+import tomllib
+import types
+import typing
+from pathlib import Path
+
+from gaitpredict.errors import ConfigError, GaitError
+from gaitpredict.scenarios.schema import Scenario, compile_scenario
+
+BUILTIN_DIR = Path(__file__).with_name("builtin")
+#: The scenario a prediction runs when none is named.
+DEFAULT = "knee_brace"
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+def source_of(spec: str) -> tuple[Path, str]:
+    """The file a scenario spec names (a built-in name or a .toml path) and its text."""
+    path = Path(spec) if spec.endswith(".toml") or "/" in spec else BUILTIN_DIR / f"{spec}.toml"
+    if not path.is_file():
+        if path.parent == BUILTIN_DIR:
+            close = difflib.get_close_matches(spec, builtin_names(), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise GaitError(f"scenario {spec!r}: not a built-in scenario{hint} nor a .toml file; built-in: "
+                            f"{', '.join(builtin_names())}")
+        raise GaitError(f"{path}: no such scenario file")
+    try:
+        return path, path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GaitError(f"{path}: cannot read the scenario file ({exc})") from None
+
+
+def parse(text: str, where: str = "scenario") -> Scenario:
+    """A ``Scenario`` from TOML text (``where`` names it in errors)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise GaitError(f"{where}: not valid TOML ({exc})") from None
+    try:
+        return _build(Scenario, data, "")
+    except ConfigError as exc:
+        raise GaitError(f"{where}: {exc}") from None
+
+
+def load(spec: str, assignments: list[str] = ()) -> tuple[Scenario, str]:
+    """The scenario ``spec`` names, with ``--set key=value`` edits, and its file's text; checked
+    to compile."""
+    from gaitpredict import config as config_util
+
+    path, text = source_of(spec)
+    scenario = parse(text, str(path))
+    try:
+        scenario = config_util.override(scenario, list(assignments))
+        compile_scenario(scenario)
+    except ConfigError as exc:
+        raise GaitError(f"{path}: {exc}") from None
+    return scenario, text
+
+
+# -- reading ------------------------------------------------------------------------------------
+
+def _key(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def _build(cls, data, prefix: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{prefix or 'scenario'}: expected a table, found {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if k not in fields:
+            close = difflib.get_close_matches(k, fields, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{_key(prefix, k)}: unknown key{hint}; keys here: {', '.join(fields)}")
+    for name, f in fields.items():
+        if name not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{_key(prefix, name)}: missing (required)")
+    values = {k: _value(hints[k], v, _key(prefix, k)) for k, v in data.items()}
+    try:
+        return cls(**values)
+    except ConfigError as exc:
+        msg = str(exc)
+        # "Class.field: ..." from the rules: name the key instead
+        m = re.match(rf"{cls.__name__}\.(\w+): (.*)", msg)
+        raise ConfigError(f"{_key(prefix, m.group(1))}: {m.group(2)}" if m else f"{prefix or 'scenario'}: {msg}") from None
+
+
+def _value(typ, v, key: str):
+    origin = typing.get_origin(typ)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(typ) if a is not type(None)]
+        if isinstance(v, str) and v.lower() == "none" and type(None) in typing.get_args(typ):
+            return None
+        return _value(args[0], v, key) if len(args) == 1 else v
+    if dataclasses.is_dataclass(typ):
+        return _build(typ, v, key)
+    if origin is tuple:
+        args = typing.get_args(typ)
+        if not isinstance(v, list):
+            raise ConfigError(f"{key}: expected an array, found {v!r}")
+        inner = [args[0]] * len(v) if len(args) == 2 and args[1] is Ellipsis else list(args)
+        if len(inner) != len(v):
+            raise ConfigError(f"{key}: expected {len(inner)} values, found {v!r}")
+        return tuple(_value(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(zip(inner, v)))
+    if typ is float and isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    if typ is float and isinstance(v, float) and not math.isfinite(v):
+        raise ConfigError(f"{key}: expected a finite number, found {v!r}")
+    return v
+
+
+# -- writing ------------------------------------------------------------------------------------
+
+def dump(scenario: Scenario) -> str:
+    """TOML text of ``scenario`` with every default filled in (a key whose value is none is written
+    as a comment)."""
+    lines: list[str] = []
+    _table(scenario, "", lines)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _scalar(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        if "\n" in v:
+            return '"""\n' + v.replace("\\", "\\\\").replace('"""', '\\"""') + '"""'
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_scalar(x) for x in v) + "]"
+    return str(v)
+
+
+def _is_section(v) -> bool:
+    return dataclasses.is_dataclass(v)
+
+
+def _is_section_list(v) -> bool:
+    return isinstance(v, tuple) and len(v) > 0 and dataclasses.is_dataclass(v[0])
+
+
+def _table(obj, prefix: str, lines: list[str]) -> None:
+    later = []
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if _is_section(v) or _is_section_list(v):
+            later.append((f.name, v))
+        elif v is None:
+            lines.append(f"# {f.name} = (none)")
+        else:
+            lines.append(f"{f.name} = {_scalar(v)}")
+    for name, v in later:
+        key = _key(prefix, name)
+        if _is_section(v):
+            lines += ["", f"[{key}]"]
+            _table(v, key, lines)
+        else:
+            for item in v:
+                lines += ["", f"[[{key}]]"]
+                _table(item, key, lines)
