@@ -1,4 +1,4 @@
-"""The compiled observation against its numpy formulation, on states of a real run."""
+"""The observation kernel against a numpy formula of its own (rotation matrices), on states of a real run."""
 
 import copy
 import math
@@ -60,14 +60,14 @@ def test_observation_rejects_bad_buffers():
 
 
 def test_observation_rows_rejects_mismatched_rows():
-    from gaitpredict import _native
+    from gaitpredict import kernels
 
     state, xmat = np.zeros((4, 267)), np.zeros((4, 21, 9))
     args = (np.zeros((4, 23)), np.zeros(4), np.zeros((4, 4)), np.zeros((4, 85)))
-    _native.observation_rows(state, 1, 31, xmat, *args)  # well formed
+    kernels.observation_rows(state, 1, 31, xmat, *args)  # well formed
     with pytest.raises(ValueError, match="do not match"):
-        _native.observation_rows(np.zeros((4, 40)), 1, 31, xmat, *args)  # qvel beyond the row
+        kernels.observation_rows(np.zeros((4, 40)), 1, 31, xmat, *args)  # qvel beyond the row
     with pytest.raises(ValueError, match="do not match"):
-        _native.observation_rows(state, 1, 31, xmat[:3], *args)
+        kernels.observation_rows(state, 1, 31, xmat[:3], *args)
     with pytest.raises(ValueError, match="ref_q: expected 92 values"):
-        _native.observation_rows(state, 1, 31, xmat, np.zeros((3, 23)), *args[1:])
+        kernels.observation_rows(state, 1, 31, xmat, np.zeros((3, 23)), *args[1:])

@@ -116,27 +116,25 @@ def test_scan_interval_does_not_change_the_outcome(library):
 def test_first_pass_skips_only_blocks_without_failures(library, monkeypatch):
     """The compiled first pass lets the scan skip the failure analysis of blocks where none can
     be: analysing every block in full gives the same runs, heel strikes included."""
-    import types
-
-    import gaitpredict.sim.simulator as S
+    from gaitpredict import kernels
 
     def runs():
         return [Simulator(SimConfig(scan_intervals=1)).run(c, policy=p, start_phase=ph, cycles=3)
                 for c, p, ph in _event_cases(library)]
 
     quick = runs()
-    native = S._native
+    scan_block = kernels.scan_block
 
     def always_full(*args):
-        return True, native.scan_block(*args)[1]
+        return True, scan_block(*args)[1]
 
-    monkeypatch.setattr(S, "_native", types.SimpleNamespace(observation=native.observation, scan_block=always_full))
+    monkeypatch.setattr(kernels, "scan_block", always_full)
     for a, b in zip(quick, runs()):
         assert a.summary() == b.summary() and a.heel_strikes_s == b.heel_strikes_s
 
 
 def test_first_pass_flags_every_event():
-    from gaitpredict import _native
+    from gaitpredict import kernels
 
     sim = Simulator()
     nq, nv, sub, dt = sim.model.nq, sim.model.nv, 16, sim.dt
@@ -147,7 +145,7 @@ def test_first_pass_flags_every_event():
     sens[:, [2, 6]] = -500.0  # both feet loaded
 
     def first_pass(sens=sens, state=state, feet=(True, True)):
-        return _native.scan_block(sens, state, sub, nq, nv, 100 * dt, dt, 20.0, *feet, 100.0, 0.55)
+        return kernels.scan_block(sens, state, sub, nq, nv, 100 * dt, dt, 20.0, *feet, 100.0, 0.55)
 
     assert first_pass() == (False, [])
     assert first_pass(feet=(True, False)) == (False, [(0, 1, True)])  # the left foot lands at once
@@ -164,13 +162,13 @@ def test_first_pass_flags_every_event():
         edit(s, x)
         assert first_pass(s, x) == (True, [])
     with pytest.raises(ValueError, match="whole intervals"):
-        _native.scan_block(sens[:20], state[:20], sub, nq, nv, 0.0, dt, 20.0, True, True, 100.0, 0.55)
+        kernels.scan_block(sens[:20], state[:20], sub, nq, nv, 0.0, dt, 20.0, True, True, 100.0, 0.55)
 
 
 def test_quiet_intervals_agree_with_the_first_pass():
     """The group version of the first pass: an interval is quiet exactly when the first pass finds
     no contact change and nothing else, each simulation with its own feet and start time."""
-    from gaitpredict import _native
+    from gaitpredict import kernels
 
     sim = Simulator()
     nq, nv, sub, dt = sim.model.nq, sim.model.nv, 16, sim.dt
@@ -194,15 +192,15 @@ def test_quiet_intervals_agree_with_the_first_pass():
             x[rng.integers(sub):, 0] = 0.0  # MuJoCo reset the state: time went back
         contact = (True, bool(rng.integers(2))) if kind == 4 else (True, True)
         sens.append(se), state.append(x), firsts.append(first * dt), feet.append(contact)
-        expected = _native.scan_block(se, x, sub, nq, nv, first * dt, dt, 20.0, *contact, 100.0, 0.55) == (False, [])
-        got = _native.quiet_intervals(se[None], x[None], sub, nq, nv, np.array([first * dt]),
+        expected = kernels.scan_block(se, x, sub, nq, nv, first * dt, dt, 20.0, *contact, 100.0, 0.55) == (False, [])
+        got = kernels.quiet_intervals(se[None], x[None], sub, nq, nv, np.array([first * dt]),
                                       np.array([contact], np.uint8), dt, 20.0, 100.0, 0.55)
         assert got == [expected]
-    many = _native.quiet_intervals(np.array(sens), np.array(state), sub, nq, nv, np.array(firsts),
+    many = kernels.quiet_intervals(np.array(sens), np.array(state), sub, nq, nv, np.array(firsts),
                                    np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)
     assert many == [(i % 6 == 0) or (i % 6 == 4 and feet[i][1]) for i in range(48)]
     with pytest.raises(ValueError, match="one interval per simulation"):
-        _native.quiet_intervals(np.array(sens)[:, :8].copy(), np.array(state)[:, :8].copy(), sub, nq, nv, np.array(firsts),
+        kernels.quiet_intervals(np.array(sens)[:, :8].copy(), np.array(state)[:, :8].copy(), sub, nq, nv, np.array(firsts),
                                 np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)
 
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitpredict import _native
 from gaitpredict import coordinates as C
+from gaitpredict import kernels
 from gaitpredict.curves import nurbs
 from gaitpredict.errors import GaitError
 
@@ -108,12 +108,12 @@ class CurveSet:
     def targets(self, phase: np.ndarray) -> np.ndarray:
         """Fast curve positions (n x ncoord) at unwrapped ``phase``: cubic Hermite interpolation of
         a dense table of the exact curves (``evaluate`` is the exact path; pelvis_tx included),
-        compiled (``_native.hermite``)."""
+        by ``kernels.hermite``."""
         y, dy = self._table
         phase = np.ascontiguousarray(phase, dtype=float).reshape(-1)
         q = np.empty((phase.shape[0], y.shape[1]))
         names = self.coordinate_names
-        _native.hermite(y, dy, phase, names.index("pelvis_tx") if "pelvis_tx" in names else -1, self.stride_length_m, q)
+        kernels.hermite(y, dy, phase, names.index("pelvis_tx") if "pelvis_tx" in names else -1, self.stride_length_m, q)
         return q
 
     def with_values(self, values: np.ndarray, *, name: str | None = None) -> CurveSet:

@@ -1,5 +1,5 @@
 """The trained policy as plain arrays: observation normalisation + MLP, run without torch (one
-observation by the compiled kernel, ``_native.mlp``; a batch with numpy).
+observation by the control-interval kernel, ``kernels.mlp``; a batch by numpy's matrix products).
 
 Prediction needs no torch: ``NumpyPolicy`` is what the simulator calls.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitpredict import _native
+from gaitpredict import kernels
 from gaitpredict.errors import GaitError
 
 
@@ -28,8 +28,8 @@ class NumpyPolicy:
     meta: dict
 
     def __post_init__(self):
-        # The single-observation path (the simulator's, every control interval) runs compiled, on
-        # the layers packed as W0 (row-major), b0, W1, b1, ... in float32.
+        # The single-observation path (the simulator's, every control interval) runs ``kernels.mlp``
+        # (compiled where built), on the layers packed as W0 (row-major), b0, W1, b1, ... in float32.
         packed = [a for w, b in zip(self.weights, self.biases) for a in (np.ravel(w, order="C"), np.ravel(b))]
         object.__setattr__(self, "_packed", np.concatenate(packed).astype(np.float32))
         sizes = (self.obs_mean.shape[0], *(b.shape[0] for b in self.biases))
@@ -39,11 +39,11 @@ class NumpyPolicy:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Action(s) for obs (obs_size,) or (n x obs_size); unclipped. Float32 layers (as trained).
-        One observation goes through the compiled kernel (the same layers, with float32 sums in
-        another order and a rational tanh: within 2e-5 of numpy's, tested), a batch through numpy."""
+        One observation goes through ``kernels.mlp`` (the same layers, with float32 sums in another
+        order and a rational tanh: within 2e-5 of the batch's, tested), a batch through numpy."""
         if obs.ndim == 1:
             out = np.empty(self._sizes[-1])
-            _native.mlp(np.ascontiguousarray(obs, dtype=np.float64), self._mean, self._std, self._packed, self._sizes,
+            kernels.mlp(np.ascontiguousarray(obs, dtype=np.float64), self._mean, self._std, self._packed, self._sizes,
                         out)
             return out
         x = np.clip((obs - self.obs_mean) / self.obs_std, -10.0, 10.0).astype(np.float32)

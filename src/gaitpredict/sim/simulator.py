@@ -25,8 +25,8 @@ import numpy as np
 from mujoco import batch as mj_batch
 from mujoco import rollout as mj_rollout
 
-from gaitpredict import _native
 from gaitpredict import coordinates as C
+from gaitpredict import kernels
 from gaitpredict.config import NON_NEGATIVE, POSITIVE, at_least, between, checked
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.errors import ConfigError
@@ -168,7 +168,7 @@ class Rollout:
 
 def heading_yaw(qpos: np.ndarray) -> np.ndarray:
     """Walking direction (rad) of the pelvis forward axis about the vertical, for qpos rows (n x nq);
-    the observation's heading frame turns by it (``_native.observation``)."""
+    the observation's heading frame turns by it (``kernels.observation``)."""
     w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
     return np.arctan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
 
@@ -267,18 +267,18 @@ class _Batch(_Physics):
         self.xmat, self.xpos, self.com, self.force = (b.bind(f) for f in ("xmat", "xpos", "subtree_com",
                                                                             "actuator_force"))
 
-        # where qpos and qvel sit in a state row (for the compiled observation of all rows)
+        # where qpos and qvel sit in a state row (for the observation of all rows in one kernel call)
         self.qpos_adr = b._b.state_component(int(mujoco.mjtState.mjSTATE_QPOS))[0]
         self.qvel_adr = b._b.state_component(int(mujoco.mjtState.mjSTATE_QVEL))[0]
         self._obs_inputs = (np.empty((n, 23)), np.empty(n), np.empty((n, 4)))
 
     def observe_all(self, sims: list[Simulator], out: np.ndarray) -> None:
         """The observations of all simulations (``sims`` in slot order) into ``out`` (n x 85), as
-        ``Simulator.observe`` gives them one by one, in one compiled call."""
+        ``Simulator.observe`` gives them one by one, in one kernel call."""
         ref_q, phase, ref_pelvis = self._obs_inputs
         for j, sim in enumerate(sims):
             ref_q[j], phase[j], ref_pelvis[j] = sim._observation_inputs()
-        _native.observation_rows(self.batch.state, self.qpos_adr, self.qvel_adr, self.xmat, ref_q, phase, ref_pelvis, out)
+        kernels.observation_rows(self.batch.state, self.qpos_adr, self.qvel_adr, self.xmat, ref_q, phase, ref_pelvis, out)
 
     def load(self, i: int, data: mujoco.MjData) -> None:
         mujoco.mj_getState(self.model, data, self.batch.state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -386,7 +386,7 @@ class Simulator:
         error to the reference pelvis (up-axis in its heading frame, height): the pelvis is not
         actuated, so this is how modified pelvis curves reach the controller."""
         o = np.empty(self.obs_size) if out is None else out
-        _native.observation(self._qpos, self._qvel, self._pelvis_xmat, ref_q, phase, ref_pelvis, o)
+        kernels.observation(self._qpos, self._qvel, self._pelvis_xmat, ref_q, phase, ref_pelvis, o)
         return o
 
     # -- the run ------------------------------------------------------------------------------
@@ -510,11 +510,11 @@ class Simulator:
     @staticmethod
     def _quiet_intervals(sims: list[Simulator], state: np.ndarray, sens: np.ndarray) -> list[bool]:
         """Which of ``sims`` stepped an interval (``state``, ``sens``: n x sub x ...) in which the
-        gait events' first pass finds nothing to look at, all in one compiled call."""
+        gait events' first pass finds nothing to look at, all in one kernel call."""
         first, cfg, m = sims[0], sims[0].cfg, sims[0].model
         times = np.array([s.steps * s.dt for s in sims])  # before the interval
         feet = np.array([(s.tracker.in_contact["r"], s.tracker.in_contact["l"]) for s in sims], np.uint8)
-        return _native.quiet_intervals(sens, state, cfg.control_substeps, m.nq, m.nv, times, feet, first.dt,
+        return kernels.quiet_intervals(sens, state, cfg.control_substeps, m.nq, m.nv, times, feet, first.dt,
                                        cfg.contact_threshold_n, cfg.max_speed, cfg.min_pelvis_height_m)
 
     @staticmethod
@@ -710,7 +710,7 @@ class GaitEvents:
         cfg, dt = self.cfg, self.dt
         n = sens.shape[0]
         m = n // sub
-        other, changes = _native.scan_block(sens, state, sub, self._nq, self._nv, first_step * dt, dt,
+        other, changes = kernels.scan_block(sens, state, sub, self._nq, self._nv, first_step * dt, dt,
                                             cfg.contact_threshold_n, self.in_contact["r"], self.in_contact["l"],
                                             cfg.max_speed, cfg.min_pelvis_height_m)
         last_before = self.heel_strikes_s["r"][-1] if self.heel_strikes_s["r"] else 0.0
