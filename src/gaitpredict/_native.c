@@ -2,9 +2,10 @@
  * curve-table interpolation of the targets, and the first pass over a block of gait events.
  *
  * They run once every control interval, between two rollouts of physics steps; in Python their
- * many small numpy calls cost more than the arithmetic (see benchmarks/simulate.py). Tests check
- * them against numpy formulations (tests/sim/test_observation.py, tests/policy/test_mlp.py,
- * tests/sim/test_simulator.py).
+ * many small numpy calls cost more than the arithmetic (see benchmarks/simulate.py). Python calls
+ * them through gaitpredict.kernels, which holds numpy formulations of the same operations in the
+ * same order, used where this module is not built; tests/test_kernels.py checks both give the same
+ * bits.
  *
  * Arrays arrive through the buffer protocol (no numpy headers needed to build). Floating point is
  * compiled without contraction (-ffp-contract=off), so the vector (AVX2) and plain builds of the
@@ -24,8 +25,9 @@
 #define SENS_LEGS 14
 
 /* Loops built twice, for AVX2 and plain x86-64, the better picked at load time (GCC on x86-64
- * Linux); one plain build elsewhere. */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+ * Linux); one plain build elsewhere, or with -DGAITPREDICT_PLAIN (tests/test_kernels.py compares
+ * the two builds). */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && !defined(GAITPREDICT_PLAIN)
 #define VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
 #else
 #define VECTOR_CLONES
