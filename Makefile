@@ -19,8 +19,8 @@ $(BIN)/.installed: pyproject.toml setup.py requirements.lock src/gaitpredict/_na
 
 venv: $(BIN)/.installed
 
-# A C compiler (src/gaitpredict/_native.c), offscreen rendering (EGL / OSMesa) and Chromium for
-# the report's browser test.
+# A C compiler (src/gaitpredict/_native.c; optional, numpy kernels without it), offscreen rendering
+# (EGL / OSMesa) and Chromium for the report's browser test.
 SYSTEM_PACKAGES := gcc chromium libosmesa6 libegl1 libgl1-mesa-dri
 system-deps:
 	@if ! dpkg -s $(SYSTEM_PACKAGES) >/dev/null 2>&1; then \
