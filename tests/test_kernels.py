@@ -259,7 +259,7 @@ def test_builds_without_a_compiler(tmp_path):
     assert not list((tmp_path / "lib").rglob("_native*"))
 
 
-@pytest.mark.skipif(not (shutil.which(sysconfig.get_config_var("CC").split()[0]) and platform.machine() == "x86_64"
+@pytest.mark.skipif(not (shutil.which((sysconfig.get_config_var("CC") or "?").split()[0]) and platform.machine() == "x86_64"
                          and sys.platform == "linux"), reason="the vector build is GCC on x86-64 Linux")
 @needs_native
 def test_vector_and_plain_builds_agree(tmp_path, walk):
