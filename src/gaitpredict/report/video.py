@@ -66,7 +66,7 @@ def write_video(frames: np.ndarray, path: str | Path, fps: int = 30) -> Path:
         raise GaitError(f"{path}: video format must be .mp4, .webm or .gif")
     with atomic_path(path) as tmp:
         if ext == ".gif":
-            iio.imwrite(tmp, frames[:, ::2, ::2], duration=1000 / fps * 2, loop=0, extension=".gif")
+            iio.imwrite(tmp, frames[:, ::2, ::2], duration=1000 / fps, loop=0, extension=".gif")
         else:
             import imageio
 
