@@ -206,12 +206,48 @@ def test_quiet_intervals_agree_with_the_first_pass():
                                 np.array(feet, np.uint8), dt, 20.0, 100.0, 0.55)
 
 
-def test_rollout_roundtrip_and_cycles(tmp_path, sim, library):
-    r = sim.run(library[0], cycles=1)
+@pytest.mark.parametrize("start_phase", [0.0, 0.3])
+def test_rollout_roundtrip_and_cycles(tmp_path, sim, library, start_phase):
+    import dataclasses
+
+    r = sim.run(library[0], cycles=2, policy=shipped_policy(), start_phase=start_phase)
+    assert r.success and r.cycles_completed == 2
     r.save(tmp_path / "r.npz")
     back = Rollout.load(tmp_path / "r.npz")
-    np.testing.assert_array_equal(back.qpos, r.qpos)
+    for f in dataclasses.fields(Rollout):  # every field, with its type
+        a, b = getattr(r, f.name), getattr(back, f.name)
+        if isinstance(a, np.ndarray):
+            assert b.shape == a.shape and b.dtype == a.dtype, f.name
+            np.testing.assert_array_equal(b, a, err_msg=f.name)
+        else:
+            assert type(b) is type(a) and b == a, f.name
+    assert back.cycle_bounds() == r.cycle_bounds()
     assert back.summary() == r.summary()
+
+    # the cycles, the heel strikes and the forces agree with one another
+    dt, threshold = back.dt_s, SimConfig().contact_threshold_n
+    bounds = back.cycle_bounds()
+    assert len(bounds) == back.cycles_completed
+    hs = {side: np.array(back.heel_strikes_s[side]) for side in "rl"}
+    for t in hs.values():
+        assert np.all(np.diff(t) > 0) and np.all((t > 0) & (t <= back.steps * dt + 1e-12))
+    events = sorted([(t, "r") for t in hs["r"]] + [(t, "l") for t in hs["l"]])
+    assert all(a[1] != b[1] for a, b in zip(events, events[1:]))  # right and left strikes alternate
+    strike_steps = [int(round(t / dt)) - 1 for t in hs["r"]]
+    for i in strike_steps:  # a right heel strike is the step the right foot becomes loaded
+        assert back.grf_vertical_n[i, 0] > threshold >= back.grf_vertical_n[i - 1, 0]
+    starts = [a for a, _ in bounds]
+    ends = [b for _, b in bounds]
+    assert starts[1:] == ends[:-1]  # one cycle ends where the next begins
+    assert ends == strike_steps[-len(ends):]  # every cycle ends at a right heel strike
+    if start_phase == 0.0:  # the walk starts at a right heel strike: cycle 1 starts at step 0
+        assert starts[0] == 0 and len(strike_steps) == back.cycles_completed
+    else:  # the first strike only starts cycle 1
+        assert starts[0] == strike_steps[0] and len(strike_steps) == back.cycles_completed + 1
+    durations = np.diff([starts[0], *ends]) * dt
+    np.testing.assert_allclose(durations, back.period_s, rtol=0.15)
+    assert back.steps >= ends[-1] + 1
+    assert len(back.peak_knee_flexion_deg()) == back.cycles_completed
 
 
 def test_pelvis_up_heading_closed_form():
