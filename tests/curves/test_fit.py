@@ -44,11 +44,52 @@ def test_fast_targets_match_exact(library):
     np.testing.assert_allclose(s.targets(ph), s.evaluate(ph)[0], atol=1e-6)
 
 
+def _assert_same_curveset(back: CurveSet, orig: CurveSet) -> None:
+    import dataclasses
+
+    for f in dataclasses.fields(CurveSet):  # every field, with its type
+        a, b = getattr(orig, f.name), getattr(back, f.name)
+        if isinstance(a, np.ndarray):
+            assert b.shape == a.shape and b.dtype == a.dtype, f.name
+            np.testing.assert_array_equal(b, a, err_msg=f.name)
+        else:
+            assert type(b) is type(a) and b == a, f.name
+    ph = np.random.default_rng(3).uniform(-1, 3, 300)
+    for got, want in zip(back.evaluate(ph), orig.evaluate(ph)):  # positions and velocities, exact path
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(back.evaluate(ph, period_s=0.8)[1], orig.evaluate(ph, period_s=0.8)[1])
+    np.testing.assert_allclose(back.targets(ph), orig.targets(ph), atol=1e-12)  # the fast path
+
+
 def test_curveset_roundtrip(tmp_path, library):
-    library[2].save(tmp_path / "c.npz")
+    orig = library[2]
+    orig.save(tmp_path / "c.npz")
     back = CurveSet.load(tmp_path / "c.npz")
-    np.testing.assert_array_equal(back.values, library[2].values)
-    assert back.name == library[2].name
+    _assert_same_curveset(back, orig)
+    assert back.n_control == orig.n_control
+    assert back.curve("knee_angle_r")[0].tolist() == orig.curve("knee_angle_r")[0].tolist()
+
+
+def test_modified_curveset_roundtrip(tmp_path, library):
+    """A modified set (moved control points, changed values, its own table reused from the
+    original's) saves what it evaluates to, not the original's curves."""
+    orig = library[2]
+    j, k = C.index("knee_angle_r"), C.index("hip_flexion_l")
+    positions, values = orig.positions.copy(), orig.values.copy()
+    positions[j, 1:-1] += 0.01  # moved interior knots
+    values[j] += 0.05
+    values[k] -= 0.03  # values only
+    mod = orig.derived(name="modified", positions=positions, values=values, changed=[j, k])
+    mod.targets(np.zeros(1))  # the reused table is built before saving
+    mod.save(tmp_path / "m.npz")
+    back = CurveSet.load(tmp_path / "m.npz")
+    assert back.name == "modified"
+    _assert_same_curveset(back, mod)
+    ph = np.linspace(0, 1, 200)
+    assert np.abs(back.evaluate(ph)[0][:, j] - orig.evaluate(ph)[0][:, j]).max() > 0.04  # not the original
+    # a freshly loaded set's table agrees with the reused one, and with the exact curves
+    np.testing.assert_allclose(back.targets(ph), mod.targets(ph), atol=1e-9)
+    np.testing.assert_allclose(back.targets(ph), back.evaluate(ph)[0], atol=1e-6)
 
 
 def test_select():
