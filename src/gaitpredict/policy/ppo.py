@@ -355,6 +355,23 @@ def _forward(layers, x: np.ndarray) -> np.ndarray:
     return x
 
 
+def gae(rew: np.ndarray, val: np.ndarray, last_val: np.ndarray, done: np.ndarray, gamma: float,
+        lam: float) -> np.ndarray:
+    """Generalised advantage estimates (T x n) of rewards ``rew``, values ``val`` (T x n), the
+    value after the last step ``last_val`` (n,) and episode ends ``done`` (T x n): no value is
+    carried across an episode's end (a truncated episode's bootstrap is in its reward)."""
+    T, n = rew.shape
+    adv = np.zeros((T, n))
+    running = np.zeros(n)
+    for t in reversed(range(T)):
+        nv = last_val if t == T - 1 else val[t + 1]
+        nonterm = 1.0 - done[t]
+        delta = rew[t] + gamma * nv * nonterm - val[t]
+        running = delta + gamma * lam * nonterm * running
+        adv[t] = running
+    return adv
+
+
 class RunningNorm:
     """Running mean / variance of observations (Chan et al. parallel update)."""
 
@@ -649,15 +666,7 @@ class Trainer:
                 t_collect = time.perf_counter() - t_iter
                 t_up = time.perf_counter()
                 val, last_val, rew = self._values(batch)
-                # GAE
-                adv = np.zeros((T, n))
-                gae = np.zeros(n)
-                for t in reversed(range(T)):
-                    nv = last_val if t == T - 1 else val[t + 1]
-                    nonterm = 1.0 - batch.done[t]
-                    delta = rew[t] + cfg.gamma * nv * nonterm - val[t]
-                    gae = delta + cfg.gamma * cfg.gae_lambda * nonterm * gae
-                    adv[t] = gae
+                adv = gae(rew, val, last_val, batch.done, cfg.gamma, cfg.gae_lambda)
                 ret = adv + val
                 # PPO update
                 B = T * n
