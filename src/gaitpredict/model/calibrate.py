@@ -79,17 +79,28 @@ def calibrate_forefoot(library, cfg=skeleton.ModelConfig()) -> dict:
     data = mujoco.MjData(model)
     grid = np.linspace(0.0, 1.0, 201)
     ids = {k: [model.geom(f"fore_{k}_{s}").id for s in "rl"] for k in ("lat", "med")}
-    lowest = {k: np.inf for k in ids}
+    # per pose and sphere: the centre height at offset 0 and how much a unit y offset raises it
+    # (the foot's y axis, vertical only when the foot is level; at push-off it is pitched)
+    h0 = {k: [] for k in ids}
+    up = {k: [] for k in ids}
     for curves in library:
         qpos, _ = reference.reference_qpos_qvel(model, curves, grid)
         for q in qpos:
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             for k, g in ids.items():
-                lowest[k] = min(lowest[k], min(float(data.geom_xpos[i][1]) for i in g))
-    # The calcaneus frame is nearly level at push-off's lowest point: a height shift is a y shift.
+                h0[k] += [float(data.geom_xpos[i][1]) for i in g]
+                up[k] += [float(data.geom_xmat[i][4]) for i in g]
+    target = cfg.foot_sphere_radius_m - PENETRATION_M
     for k in ids:
-        contacts[f"fore_y_{k}"] = cfg.foot_sphere_radius_m - PENETRATION_M - lowest[k]
+        h, u = np.array(h0[k]), np.array(up[k])
+        d, pose = 0.0, -1
+        for _ in range(100):  # Newton on the lowest height, min(h + d u): concave, piecewise linear
+            lowest = int(np.argmin(h + d * u))
+            if lowest == pose:
+                break
+            pose, d = lowest, (target - h[lowest]) / u[lowest]
+        contacts[f"fore_y_{k}"] = float(d)
     return contacts
 
 
