@@ -67,6 +67,7 @@ def main() -> None:
     ap.add_argument("--runs", default="runs/scenarios")
     ap.add_argument("--only", nargs="*", default=None)
     args = ap.parse_args()
+    OUT.mkdir(parents=True, exist_ok=True)
     for name in args.only or files.builtin_names():
         run_dir = Path(args.runs) / name
         wall = run(name, run_dir)

@@ -54,7 +54,8 @@ def test_figure1_lines_per_panel(tmp_path, figures, library):
     preds[1, 40] = np.nan  # a failed prediction: skipped
     c1 = [reference_cycle(library[4])]
     names = ["knee_angle_r", "hip_flexion_r", "pelvis_ty", "ankle_angle_l", "lumbar_bending"]
-    out = plots.plot_figure1(ref, preds, names, tmp_path / "f1.png", c1=c1, knee_target_deg=20.0)
+    out = plots.plot_figure1(ref, preds, names, tmp_path / "f1.png", c1=c1,
+                             limits={"knee_angle_r": [("at least -20", -20.0)]})
     _png(out, (3.6 * 4, 2.7 * 2))
     (fig,) = figures
     axes = fig.axes
@@ -80,19 +81,20 @@ def test_figure1_lines_per_panel(tmp_path, figures, library):
     limit = [ln for ln in _lines(axes[0]) if ln.get_linestyle() == "--"]
     assert len(limit) == 1 and np.all(np.asarray(limit[0].get_ydata()) == -20.0)
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert legend == ["prediction", "C1", "C0", "limit 20 deg flexion"]
+    assert legend == ["prediction", "C1", "C0", "limit"]
+    assert [t.get_text() for t in axes[0].texts] == ["at least -20"]
 
 
 def test_convergence_and_svg(tmp_path, figures):
     rows = [{"generation": g, "best_objective": 100.0 / g, "gen_median": 200.0 / g, "gen_best_failure_term": 1.0 / g,
-             "best_failure": 0.5 / g, "gen_best_knee_term": 3.0 - g / 10, "best_knee_peak": 2.0 - g / 10}
+             "best_failure": 0.5 / g, "gen_best_constraints": 3.0 - g / 10, "best_constraints": 2.0 - g / 10}
             for g in range(1, 6)]
     csv_path = _write_csv(tmp_path / "generations.csv", rows)
     _png(plots.plot_convergence(csv_path, tmp_path / "conv.png"), (14, 3.6))
     fig = figures[-1]
     assert len(fig.axes) == 3 and fig.axes[0].get_yscale() == "log"
     keys = [("best_objective", "gen_median"), ("gen_best_failure_term", "best_failure"),
-            ("gen_best_knee_term", "best_knee_peak")]
+            ("gen_best_constraints", "best_constraints")]
     for ax, pair in zip(fig.axes, keys):
         lines = _lines(ax)
         assert len(lines) == 2
@@ -109,15 +111,20 @@ def test_convergence_and_svg(tmp_path, figures):
     assert len(root.findall(".//{http://www.w3.org/2000/svg}path")) > 10
 
 
-def test_knee_per_cycle(tmp_path, figures):
-    peaks = [55.0, 40.0, 30.5, 22.0]
-    _png(plots.plot_knee_per_cycle(peaks, 60.0, 20.0, tmp_path / "k.png"), (7, 3.4))
-    (ax,) = figures[-1].axes
-    pred, ref, target = _lines(ax)
-    np.testing.assert_array_equal(pred.get_xdata(), [1, 2, 3, 4])  # cycles numbered from 1
-    np.testing.assert_array_equal(pred.get_ydata(), peaks)
-    assert pred.get_marker() == "o"
-    assert set(ref.get_ydata()) == {60.0} and set(target.get_ydata()) == {20.0}
+def test_constraints_per_cycle(tmp_path, figures):
+    knee = {"description": "knee_angle_r minimum at least -20 deg", "per_cycle": [-55.0, -40.0, -30.5, -22.0],
+            "limit": -20.0, "reference": -60.0}
+    hip = {"description": "hip_flexion_r peak at most 15 deg", "per_cycle": [20.0, 14.0], "limit": 15.0,
+           "reference": 31.0}
+    _png(plots.plot_constraints_per_cycle([knee, hip], tmp_path / "k.png"), (14, 3.4))
+    axes = figures[-1].axes
+    assert len(axes) == 2
+    for ax, c in zip(axes, (knee, hip)):
+        pred, ref, limit = _lines(ax)
+        np.testing.assert_array_equal(pred.get_xdata(), np.arange(1, len(c["per_cycle"]) + 1))  # cycles from 1
+        np.testing.assert_array_equal(pred.get_ydata(), c["per_cycle"])
+        assert pred.get_marker() == "o" and ax.get_title() == c["description"]
+        assert set(ref.get_ydata()) == {c["reference"]} and set(limit.get_ydata()) == {c["limit"]}
 
 
 @pytest.mark.parametrize("measured", [None, np.ones(101), np.ones((3, 51))])

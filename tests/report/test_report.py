@@ -29,7 +29,7 @@ SEED = 7  # unlike every other small number in the summary, so a row showing the
 def finished_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
     policy = write_zero_policy(root / "zero.npz")
-    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(cycles=2))
+    scen = E.ScenarioConfig(policy=policy, objective=O.ObjectiveConfig(cycles=2, scored_cycles=2))
     cfg = PredictConfig(scenario=scen, popsize=4, max_generations=1, seed=SEED)
     run = PredictionRun(cfg, root / "run")
     run.finish(run.search(SerialExecutor(), progress=False))
@@ -38,7 +38,7 @@ def finished_run(tmp_path_factory):
     # report that shows one in the other's place is caught. The report reads the file only.
     path = root / "run" / "robustness.json"
     rob = json.loads(path.read_text())
-    rob.update(walked_15_cycles=2, knee_constraint_held=1)
+    rob.update(walked=2, constraints_held=1)
     path.write_text(json.dumps(rob))
     return root / "run"
 
@@ -118,27 +118,33 @@ def test_summary_rows_hold_the_run_values(finished_run, report):
 
     assert summary["reference cycle"] == "C0-1"
     assert summary["policy"] == str(finished_run.parent / "zero.npz")
-    assert summary["modification space"] == f"stiff_knee: {len(pred['vector'])} parameters"
+    assert summary["scenario"] == "knee_brace: Knee brace: right-knee flexion stopped at 20 deg"
+    assert summary["modification space"] == (f"{len(pred['vector'])} parameters (pelvis_list, pelvis_ty, lumbar_bending, "
+                                             "hip_adduction_l, hip_adduction_r, knee_angle_r)")
     stored, resim = summary["objective (stored / re-simulated)"].split(" / ")
     _sig6(stored, pred["objective"])
     _sig6(resim, pred["objective_reevaluated"])
     assert {k[5:] for k in summary if k.startswith("term ")} == set(pred["terms"])
     for k, v in pred["terms"].items():
         _sig6(summary[f"term {k}"], v)
-    assert summary["gait cycles walked"] == str(pred["cycles_completed"])
+    assert summary["gait cycles walked"] == f"{pred['cycles_completed']} of 2"
 
-    knee = summary["right-knee peak flexion, mean of last 10 cycles"]
-    m = re.fullmatch(r"(-?\d+\.\d\d) deg \(target (\d+) deg; C0 (\d+\.\d) deg\)", knee)
-    assert m, knee
-    assert float(m[1]) == pytest.approx(pred["knee_peak_last10_deg"], abs=0.0051)
-    assert int(m[2]) == round(pred["knee_target_deg"])
-    reference = E.load_reference("C0-1")  # the C0 peak from the exact curves, not the report's table
-    peak = np.degrees(-reference.evaluate(np.linspace(0, 1, 101))[0][:, C.index("knee_angle_r")].min())
-    assert float(m[3]) == pytest.approx(peak, abs=0.051)
+    (knee,) = pred["constraints"]
+    row = summary["constraint: knee_angle_r minimum at least -20 deg"]
+    if knee["mean_scored"] is None:  # no cycle completed
+        assert row == "n/a"
+    else:
+        m = re.fullmatch(r"(-?\d+\.\d\d) deg \(mean of the last 2 cycles; reference (-?\d+\.\d\d)\): (.*)", row)
+        assert m, row
+        assert float(m[1]) == pytest.approx(knee["mean_scored"], abs=0.0051)
+        reference = E.load_reference("C0-1")  # the C0 minimum from the exact curves, not the report's table
+        low = np.degrees(reference.evaluate(np.linspace(0, 1, 101))[0][:, C.index("knee_angle_r")].min())
+        assert float(m[2]) == pytest.approx(low, abs=0.051)
+        assert m[3] == ("met" if knee["violation"] == 0 else f"NOT met, {knee['violation']:.2f} deg beyond")
 
-    assert summary["robustness"] == (f"{rob['walked_15_cycles']}/{rob['n']} walked 15 cycles (start phase +-"
-                                     f"{round(100 * rob['jitter'])} %); knee constraint held in "
-                                     f"{rob['knee_constraint_held']}")
+    assert summary["robustness"] == (f"{rob['walked']}/{rob['n']} walked 2 cycles (start phase +-"
+                                     f"{round(100 * rob['jitter'])} %); every constraint held in "
+                                     f"{rob['constraints_held']}")
     assert summary["robust objective phases"] == str(config["robust_phases"])
     assert summary["generations / evaluations"] == f"{pred['generations']} / {pred['evaluations']}"
     assert summary["search time"] == f"{round(pred['search_wall_s'])} s"
@@ -167,7 +173,7 @@ def test_realism_and_compensation_rows(finished_run, report):
             assert mean == "-"
         assert holds == {True: "yes", False: "NO"}.get(real["checks"].get(k), "-")
     verdict = [h for h in page.headings if h.startswith("Realism")]
-    assert verdict == ["Realism of the predicted walk (last 10 cycles; not human-like)"] and not real["human_like"]
+    assert verdict == ["Realism of the predicted walk (last 2 cycles; not human-like)"] and not real["human_like"]
 
     comp = page.tables["What emerged"]
     assert comp[0][:2] == ["coordinate", "unit"]
@@ -198,7 +204,7 @@ def test_embedded_figures_are_the_run_images(finished_run, report):
             assert im.format == m[2].upper()
             im.verify()
         data.append((m[2], raw, img["alt"]))
-    figures = ["figure1", "convergence", "knee_per_cycle", "grf"]
+    figures = ["figure1", "convergence", "constraints_per_cycle", "grf"]
     assert [k for k, _, _ in data] == ["png"] * len(figures) + ["gif"]
     for name, (_, raw, _) in zip(figures, data):
         assert raw == (finished_run / "figures" / f"{name}.png").read_bytes(), name
