@@ -23,7 +23,7 @@ from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.rollout import Rollout
 
 OUT = Path(__file__).parents[1] / "docs" / "results" / "scenarios"
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
-from gaitpredict.sim.simulator import SimConfig
+from gaitpredict.sim.config import SimConfig
 
 OUT = Path(__file__).parent / "results" / "soak.json"
 SIMULATIONS = 2000

@@ -202,7 +202,8 @@ import numpy as np
 from gaitpredict import kernels
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.policy.mlp import shipped_policy
-from gaitpredict.sim.simulator import SimConfig, Simulator
+from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.simulator import Simulator
 
 print("compiled" if kernels.compiled else "numpy")
 library, policy = default_library(), shipped_policy()
@@ -223,7 +224,7 @@ for i, sim in enumerate(sims):
 def test_walks_are_the_same_without_compiled_kernels(tmp_path):
     """C0-1 walked four cycles by the shipped policy, and a group of two: the same rollouts, to the
     bit, with the numpy kernels as with the compiled ones."""
-    from gaitpredict.sim.simulator import Rollout
+    from gaitpredict.sim.rollout import Rollout
 
     runs = {}
     for kind in ("compiled", "numpy"):

@@ -232,7 +232,8 @@ def _library_cycle(k: int):
 def cmd_simulate(args) -> int:
     from gaitpredict import config as config_util
     from gaitpredict.sim import realism as R
-    from gaitpredict.sim.simulator import SimConfig, Simulator
+    from gaitpredict.sim.config import SimConfig
+    from gaitpredict.sim.simulator import Simulator
 
     cfg = config_util.override(SimConfig(), args.set)
     curves = _library_cycle(args.cycle)

@@ -8,7 +8,7 @@ from gaitpredict import coordinates as C
 from gaitpredict.data.artefacts import ClipInfo, GaitCycle
 from gaitpredict.model import skeleton
 from gaitpredict.predict import compensation as P
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.rollout import Rollout
 
 TX = C.index("pelvis_tx")
 

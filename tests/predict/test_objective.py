@@ -6,7 +6,7 @@ def test_search_starts_from_the_braced_reference():
     import dataclasses
 
     from gaitpredict.predict.evaluate import ScenarioConfig, load_reference, start_vector
-    from gaitpredict.sim.simulator import SimConfig
+    from gaitpredict.sim.config import SimConfig
 
     cfg = ScenarioConfig()
     assert cfg.sim.condition.limits_deg() == {"knee_angle_r": (-20.0, np.inf)}

@@ -12,7 +12,7 @@ from gaitpredict.parallel.executors import PoolExecutor, SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.run import PredictConfig, PredictionRun
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.rollout import Rollout
 from tests.conftest import write_zero_policy
 
 

@@ -18,7 +18,7 @@ from gaitpredict.predict import objective as O
 from gaitpredict.predict.robustness import robustness
 from gaitpredict.predict.run import PredictConfig, PredictionRun
 from gaitpredict.report.html import write_report
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.rollout import Rollout
 from tests.conftest import write_zero_policy
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -10,7 +10,8 @@ from gaitpredict import coordinates as C
 from gaitpredict.errors import ConfigError
 from gaitpredict.model import skeleton
 from gaitpredict.sim.condition import AddedMass, Condition, ConditionConfig, JointLock, JointStop, Sole, TorqueLimit
-from gaitpredict.sim.simulator import SimConfig, Simulator
+from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.simulator import Simulator
 
 
 def _sim(**condition) -> Simulator:

@@ -5,7 +5,7 @@ import pytest
 
 from gaitpredict.model import skeleton
 from gaitpredict.sim import realism
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.rollout import Rollout
 
 DT = 0.002
 PERIOD = 1.0  # s; 500 steps a cycle

@@ -4,7 +4,10 @@ import pytest
 from gaitpredict import coordinates as C
 from gaitpredict.curves.modification import CoordinateBounds, ModificationSpace
 from gaitpredict.policy.mlp import shipped_policy
-from gaitpredict.sim.simulator import GaitEvents, Rollout, SimConfig, Simulator
+from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.events import GaitEvents
+from gaitpredict.sim.rollout import Rollout
+from gaitpredict.sim.simulator import Simulator
 
 
 @pytest.fixture(scope="module")

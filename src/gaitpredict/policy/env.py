@@ -31,7 +31,8 @@ from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.policy import reward as R
 from gaitpredict.sim import realism
 from gaitpredict.sim.condition import STOP_STIFFNESS_S, Condition
-from gaitpredict.sim.simulator import SimConfig, Simulator
+from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.simulator import Simulator
 
 
 @checked(episode_s=POSITIVE, variation_share=FRACTION, offset_count=ordered_pair(NON_NEGATIVE), offset_deg=NON_NEGATIVE,

@@ -8,7 +8,8 @@ import numpy as np
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.sim import realism
 from gaitpredict.sim.condition import ConditionConfig, JointStop
-from gaitpredict.sim.simulator import SimConfig, Simulator
+from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.simulator import Simulator
 
 TRAINING = range(8)
 

@@ -23,7 +23,7 @@ import numpy as np
 from gaitpredict.config import NON_NEGATIVE, POSITIVE, checked
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.sim import reference
-from gaitpredict.sim.simulator import heading_yaw
+from gaitpredict.sim.rollout import heading_yaw
 
 END_EFFECTORS = ("calcn_r", "calcn_l", "hand_r", "hand_l")
 #: Phase samples of the cached reference features table.

@@ -16,7 +16,9 @@ from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
 from gaitpredict.sim.condition import ConditionConfig, JointStop
-from gaitpredict.sim.simulator import Rollout, SimConfig, Simulator
+from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.rollout import Rollout
+from gaitpredict.sim.simulator import Simulator
 
 _NAMED = Rule("a name or a path", lambda s: s.strip() != "")
 

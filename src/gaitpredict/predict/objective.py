@@ -22,7 +22,7 @@ import numpy as np
 from gaitpredict import coordinates as C
 from gaitpredict.config import NON_NEGATIVE, at_least, checked, name_in
 from gaitpredict.errors import ConfigError
-from gaitpredict.sim.simulator import Rollout, heading_yaw
+from gaitpredict.sim.rollout import Rollout, heading_yaw
 
 #: What a constraint measures in each scored cycle.
 MEASURES = ("peak", "minimum", "range")

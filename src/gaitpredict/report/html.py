@@ -24,7 +24,7 @@ from gaitpredict.predict.run import load_config
 from gaitpredict.report import plots
 from gaitpredict.rundir import check_writable, write_text
 from gaitpredict.sim import realism
-from gaitpredict.sim.simulator import Rollout
+from gaitpredict.sim.rollout import Rollout
 
 SHIPPED_TRAINING_CURVE = Path(__file__).parents[1] / "policy" / "shipped" / "training_curve.png"
 

@@ -23,7 +23,7 @@ from gaitpredict.predict import objective as O
 from gaitpredict.predict.evaluate import ScenarioConfig
 from gaitpredict.predict.run import PredictConfig
 from gaitpredict.sim.condition import ConditionConfig
-from gaitpredict.sim.simulator import SimConfig
+from gaitpredict.sim.config import SimConfig
 
 _COORDINATE = name_in(C.COORDINATES, "a coordinate of the model")
 _TEXT = Rule("a non-empty text", lambda s: s.strip() != "")
