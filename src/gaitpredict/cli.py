@@ -244,7 +244,7 @@ def cmd_simulate(args) -> int:
     summary = {"cycle": curves.name, "policy": args.policy or "none"} | r.summary() | {
         "human_like": realism["human_like"], "realism_worst": realism.get("worst", {})}
     if args.out:
-        from gaitpredict.report.export import write_opensim
+        from gaitpredict.data.writers import write_opensim
 
         out = Path(args.out)
         files = write_opensim(out, r)

@@ -1,8 +1,8 @@
 """The sensor columns the simulator reads agree with the model's sensors, found by name."""
 
 from gaitpredict.model import skeleton
+from gaitpredict.model.skeleton import BodyChanges
 from gaitpredict.sim import layout
-from gaitpredict.sim.condition import BodyChanges
 
 
 def test_sensor_columns_match_the_sensors_by_name():

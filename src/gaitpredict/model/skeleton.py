@@ -26,7 +26,6 @@ from scipy.spatial.transform import Rotation
 
 from gaitpredict import coordinates as C
 from gaitpredict.config import POSITIVE, between, checked
-from gaitpredict.sim.condition import BodyChanges
 
 FIGURES = Path(__file__).with_name("subject1.json")
 
@@ -89,6 +88,16 @@ class ModelConfig:
 
     def kd(self, group: str) -> float:
         return self.damping_factor * float(np.sqrt(self.kp(group)))
+
+
+@dataclass(frozen=True)
+class BodyChanges:
+    """What a condition (``sim.condition``) changes in the compiled model: soles (m, right and left) and added masses
+    (segment, kg, position in the segment frame or None: its centre of mass)."""
+
+    soles_m: tuple[float, float] = (0.0, 0.0)
+    masses: tuple[tuple[str, float, tuple[float, float, float] | None], ...] = ()
+
 
 
 def subject_figures() -> dict:

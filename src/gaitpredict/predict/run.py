@@ -29,12 +29,14 @@ import numpy as np
 
 from gaitpredict import config as config_util
 from gaitpredict.config import NON_NEGATIVE, at_least, between, checked, one_of, zero_or
+from gaitpredict.data.writers import write_csv, write_external_loads, write_grf_mot, write_mot
 from gaitpredict.errors import GaitError
 from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.provenance import git_hash
 from gaitpredict.rundir import atomic_path, problem_hash, save_npz, truncate_lines, write_json
+from gaitpredict.sim import realism
 
 
 @checked(seed=at_least(0), sigma0=between(0.0, 1.0, low_open=True), popsize=zero_or(at_least(2)),
@@ -344,9 +346,6 @@ class PredictionRun:
         rollout = ctx.simulate(vector)
         with atomic_path(self.run_dir / "best_rollout.npz") as tmp:
             rollout.save(tmp)
-        from gaitpredict.report.export import write_csv, write_external_loads, write_grf_mot, write_mot
-        from gaitpredict.sim import realism
-
         coords = rollout.coordinates()
         write_mot(self.run_dir / "prediction.mot", rollout.time_s, coords, name="gaitpredict prediction")
         write_grf_mot(self.run_dir / "prediction_grf.mot", rollout)

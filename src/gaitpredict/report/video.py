@@ -27,13 +27,11 @@ def _renderer(model, width: int, height: int):
 def render_frames(qpos_tracks: list[np.ndarray], dt_s: float, *, model_cfg=None, body=None, fps: int = 30,
                   width: int = 480, height: int = 400, max_seconds: float | None = None) -> np.ndarray:
     """Frames (nframe x height x width*ntrack x 3) of qpos tracks (each nstep x nq) side by side;
-    ``body``: a condition's soles and added masses (``condition.BodyChanges``), drawn."""
+    ``body``: a condition's soles and added masses (``skeleton.BodyChanges``), drawn."""
     import mujoco
 
     from gaitpredict.model import skeleton
-    from gaitpredict.sim.condition import BodyChanges
-
-    model = skeleton.load_model(model_cfg or skeleton.ModelConfig(), body or BodyChanges())
+    model = skeleton.load_model(model_cfg or skeleton.ModelConfig(), body or skeleton.BodyChanges())
     data = mujoco.MjData(model)
     renderer = _renderer(model, width, height)
     n = max(len(q) for q in qpos_tracks)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from gaitpredict import coordinates as C
 from gaitpredict.config import POSITIVE, Rule, between, checked, name_in, one_of
 from gaitpredict.errors import ConfigError
+from gaitpredict.model.skeleton import BodyChanges
 
 #: Time constant (s, MuJoCo solref) of a stiff joint stop: penetration under load below 1 deg.
 STOP_STIFFNESS_S = 0.005
@@ -161,15 +162,6 @@ class ConditionConfig:
         """The part compiled into the model."""
         return BodyChanges(soles_m=self.sole.metres, masses=tuple(
             (m.segment, m.kg, m.position_m) for m in self.added_masses))
-
-
-@dataclass(frozen=True)
-class BodyChanges:
-    """What a condition changes in the compiled model: soles (m, right and left) and added masses
-    (segment, kg, position in the segment frame or None: its centre of mass)."""
-
-    soles_m: tuple[float, float] = (0.0, 0.0)
-    masses: tuple[tuple[str, float, tuple[float, float, float] | None], ...] = ()
 
 
 @dataclass(frozen=True)

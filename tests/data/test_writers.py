@@ -3,7 +3,7 @@ import pytest
 
 from gaitpredict import coordinates as C
 from gaitpredict.data import readers
-from gaitpredict.report.export import storage_table, write_csv, write_mot
+from gaitpredict.data.writers import storage_table, write_csv, write_mot
 
 
 @pytest.fixture()
@@ -55,7 +55,7 @@ def walk():
 
 
 def test_grf_mot_roundtrip_and_sides(tmp_path, walk):
-    from gaitpredict.report.export import GRF_COLUMNS, write_opensim
+    from gaitpredict.data.writers import GRF_COLUMNS, write_opensim
 
     files = write_opensim(tmp_path, walk)
     lines = files["grf"].read_text().splitlines()
@@ -83,7 +83,7 @@ def test_grf_mot_roundtrip_and_sides(tmp_path, walk):
 def test_external_loads_xml_names_the_columns(tmp_path, walk):
     import xml.etree.ElementTree as ET
 
-    from gaitpredict.report.export import GRF_COLUMNS, write_opensim
+    from gaitpredict.data.writers import GRF_COLUMNS, write_opensim
 
     files = write_opensim(tmp_path, walk)
     root = ET.parse(files["external_loads"]).getroot()
@@ -97,7 +97,7 @@ def test_external_loads_xml_names_the_columns(tmp_path, walk):
 
 def test_opensim_reads_the_grf_files(tmp_path, walk):
     opensim = pytest.importorskip("opensim", reason="opensim from PyPI not installed")
-    from gaitpredict.report.export import write_opensim
+    from gaitpredict.data.writers import write_opensim
 
     files = write_opensim(tmp_path, walk)
     table = opensim.TimeSeriesTable(str(files["grf"]))
