@@ -51,7 +51,7 @@ DOCUMENTED = {
     ("Constraint", "tolerance", 0): "no tolerance", ("Constraint", "weight", 0): "reported, not counted",
     ("Objective", "device_constraints", 0): "false: stops and locks set no constraint",
     ("Objective", "device_constraint_weight", 0): "device constraints reported, not counted",
-    ("Objective", "lock_tolerance_deg", 0): "a lock's constraint at its exact angle",
+    ("Objective", "device_tolerance_deg", 0): "a device's constraint at its exact angle",
     **{(c, "weight", 0): "weight 0: the term is not scored"
        for c in ("Heading", "Speed", "GrfSymmetry", "Effort", "Flight", "GrfPeak")},
     ("Heading", "tolerance_deg_per_cycle", 0): "no tolerance", ("GrfSymmetry", "tolerance_pct", 0): "no tolerance",

@@ -130,7 +130,7 @@ def test_summary_rows_hold_the_run_values(finished_run, report):
     assert summary["gait cycles walked"] == f"{pred['cycles_completed']} of 2"
 
     (knee,) = pred["constraints"]
-    row = summary["constraint: knee_angle_r minimum at least -20 deg"]
+    row = summary["constraint: knee_angle_r minimum at least -20 deg (tolerance 1 deg)"]
     if knee["mean_scored"] is None:  # no cycle completed
         assert row == "n/a"
     else:

@@ -183,7 +183,7 @@ class ObjectiveConfig:
     terms: tuple[Term, ...] = field(default_factory=lambda: (
         Term("failure", 1000.0),
         Term("constraint", 1.0, (("coordinate", "knee_angle_r"), ("measure", "minimum"), ("bound", "at_least"),
-                                 ("limit", -20.0))),
+                                 ("limit", -20.0), ("tolerance", 1.0))),
         Term("heading", 0.5, (("tolerance_deg_per_cycle", 1.0),)),
     ))
     cycles: int = 15

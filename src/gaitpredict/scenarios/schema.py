@@ -107,7 +107,7 @@ class GrfPeak:
     limit_bw: float = 1.6
 
 
-@checked(failure_weight=POSITIVE, lock_tolerance_deg=NON_NEGATIVE, device_constraint_weight=NON_NEGATIVE)
+@checked(failure_weight=POSITIVE, device_tolerance_deg=NON_NEGATIVE, device_constraint_weight=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Objective:
     """What the search minimises: failure first (always), then the constraints and the other terms."""
@@ -118,8 +118,9 @@ class Objective:
     #: Every stop and lock of the condition sets a constraint (module docstring).
     device_constraints: bool = True
     device_constraint_weight: float = 1.0
-    #: A lock's constraint allows this much either side of its angle (deg): the lock is stiff, not rigid.
-    lock_tolerance_deg: float = 1.0
+    #: A device's constraint allows this much beyond the stop or either side of the lock (deg): the
+    #: device is stiff, not rigid (a servo pressing on a stop moves it by a fraction of a degree).
+    device_tolerance_deg: float = 1.0
     heading: Heading = field(default_factory=Heading)
     speed: Speed = field(default_factory=Speed)
     grf_symmetry: GrfSymmetry = field(default_factory=GrfSymmetry)
@@ -237,9 +238,8 @@ def device_constraints(scenario: Scenario) -> list[Constraint]:
     if not obj.device_constraints:
         return out
     w = obj.device_constraint_weight
-    locked = {x.coordinate for x in scenario.condition.locks}
+    tol = obj.device_tolerance_deg
     for name, (lo, hi) in scenario.condition.limits_deg().items():
-        tol = obj.lock_tolerance_deg if name in locked else 0.0
         if lo > float("-inf"):
             out.append(Constraint(name, "minimum", at_least=lo, tolerance=tol, weight=w))
         if hi < float("inf"):
