@@ -411,9 +411,11 @@ def cmd_predict(args) -> int:
     print(f"best objective {pred['objective']:.4f} (re-simulated: {pred['objective_reevaluated']:.4f}); "
           f"cycles walked {pred['cycles_completed']} of {pred['cycles_target']}")
     for c in pred["constraints"]:
-        mean = "n/a" if c["mean_scored"] is None else f"{c['mean_scored']:.2f}"
-        print(f"  {c['description']}: {mean} (mean of the last {pred['scored_cycles']} cycles): "
-              f"{'met' if c['violation'] == 0 else 'NOT met'}")
+        if c["mean_scored"] is None:
+            print(f"  {c['description']}: not scored (no cycle completed)")
+        else:
+            print(f"  {c['description']}: {c['mean_scored']:.2f} (mean of the last {pred['scored_cycles']} cycles): "
+                  f"{'met' if c['violation'] == 0 else 'NOT met'}")
     if not args.no_report:
         from gaitpredict.report.html import write_report
 
@@ -460,18 +462,18 @@ def cmd_scenarios_show(args) -> int:
 
 
 def cmd_scenarios_new(args) -> int:
-    import dataclasses
-
     from gaitpredict.rundir import write_text
     from gaitpredict.scenarios import files as S
+    from gaitpredict.scenarios.schema import NAME
 
-    if not args.name.replace("_", "").replace("-", "").isalnum():
-        raise GaitError(f"scenario name {args.name!r}: expected letters, digits, '_' or '-'")
+    if not NAME.ok(args.name):
+        raise GaitError(f"scenario name {args.name!r}: expected {NAME.expected}")
     out = Path(args.out or f"{args.name}.toml")
+    if out.suffix != ".toml":
+        raise GaitError(f"{out}: a scenario file's name ends in .toml")
     if out.exists():
         raise GaitError(f"{out}: already exists; nothing was written")
-    scenario = dataclasses.replace(S.load(args.source)[0], name=args.name)
-    write_text(out, S.dump(scenario))
+    write_text(out, S.copy_text(args.source, args.name))
     print(f"{out}: a copy of {args.source} to edit (every key documented in docs/scenarios.md); run it with "
           f"gaitpredict predict --scenario {out}")
     return 0

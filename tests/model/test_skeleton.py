@@ -77,3 +77,10 @@ def test_stance_feet_stay_put_in_the_reference(library):
                 pos.append(d.geom(f"heel_lat_{side}").xpos.copy())
             pos = np.array(pos)
             assert np.ptp(pos[:, 2]) < 0.02 and np.ptp(pos[:, 0]) < 0.02, (curves.name, side)
+
+
+def test_load_model_gives_each_caller_its_own_model():
+    a, b = skeleton.load_model(), skeleton.load_model()
+    a.jnt_range[1] = (0.0, 0.0)
+    assert a is not b and not np.array_equal(a.jnt_range, b.jnt_range)
+    np.testing.assert_array_equal(skeleton.load_model().jnt_range, b.jnt_range)

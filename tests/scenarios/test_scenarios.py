@@ -119,12 +119,59 @@ coordinates = [{ name = "pelvis_list", low = -5.0, high = 5.0 }]
     (_MINIMAL.replace("[search]", "[search]\nrestarts = 'ipoop'"), r"search.restarts: .*did you mean 'ipop'"),
     ('subject = "me"\n' + _MINIMAL, r"subject: expected one of built-in"),
     (_MINIMAL.replace('title = "x"', "title = 3"), r"title: expected a string, found 3"),
+    (_MINIMAL.replace('name = "x"', 'name = "../escape"'), r"name: expected a name of letters, digits"),
+    (_MINIMAL.replace('name = "x"', 'name = "a/b"'), r"name: expected a name of letters, digits"),
+    (_MINIMAL + "description = " + "[" * 3000 + "]" * 3000 + "\n", r"nested too deeply"),
+    (_MINIMAL.replace("[search]", 'reference = "C0-12"\n[search]'), r"reference: reference 'C0-12': not a library"),
+    (_MINIMAL.replace("[search]", 'policy = "nope.npz"\n[search]'), r"policy: "),
 ])
 def test_a_bad_scenario_file_is_one_line_naming_file_and_key(tmp_path, text, match):
     path = _write(tmp_path, text)
     with pytest.raises(GaitError, match=match) as exc:
         files.load(path)
     assert "\n" not in str(exc.value) and str(exc.value).startswith(path)
+
+
+def test_files_from_other_editors_and_odd_paths(tmp_path):
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + _MINIMAL.encode())
+    assert files.load(str(bom))[0].name == "x"  # a byte-order mark is not corruption
+    (tmp_path / "dir.toml").mkdir()
+    with pytest.raises(GaitError, match="a directory, not a scenario file"):
+        files.load(str(tmp_path / "dir.toml"))
+    with pytest.raises(GaitError, match="expected a built-in scenario name or a .toml file"):
+        files.load("")
+
+
+def test_written_files_read_back_whatever_their_text():
+    scenario = dataclasses.replace(files.load("afo_right")[0], title='a "quoted"\u0007 bell\\', description="x\x01y\n\tz")
+    assert files.parse(files.dump(scenario), "dumped") == scenario
+
+
+def test_a_new_copy_keeps_the_source_text_and_takes_new_sections(tmp_path, capsys):
+    from gaitpredict.cli import main
+
+    out = tmp_path / "mine.toml"
+    assert main(["scenarios", "new", "mine", "--from", "afo_right", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text == files.source_of("afo_right")[1].replace('name = "afo_right"', 'name = "mine"')
+    out.write_text(text + '\n[[condition.stops]]\ncoordinate = "knee_angle_r"\nmin_deg = -30.0\n')
+    assert files.load(str(out))[0].condition.stops[0].min_deg == -30.0
+    assert main(["scenarios", "new", "mine2", "--out", str(tmp_path / "mine2.txt")]) == 2
+    assert main(["scenarios", "new", "mine", "--out", str(out)]) == 2  # never over a file
+    assert out.read_text().endswith("min_deg = -30.0\n")
+
+
+def test_a_held_coordinate_outside_the_space_tracks_a_reference_within_its_device():
+    from gaitpredict.predict.evaluate import held_reference, load_reference
+
+    cfg = compile_scenario(files.load("afo_right", ["condition.locks.0.angle_deg=-10"])[0]).scenario
+    ankle = held_reference(cfg).targets(np.linspace(0, 1, 200))[:, 6 + 4]  # ankle_angle_r
+    assert np.degrees(ankle).max() <= -10.0 + 1e-9 and np.degrees(ankle).min() >= -10.0 - 1e-9
+    free = load_reference(cfg.reference).targets(np.linspace(0, 1, 200))[:, 6 + 4]
+    assert np.degrees(free).max() > 10.0  # the reference itself swings past it
+    as_given = compile_scenario(files.load("afo_right", ["search.start=reference"])[0]).scenario
+    np.testing.assert_array_equal(held_reference(as_given).values, load_reference(cfg.reference).values)
 
 
 def test_an_unknown_scenario_name_suggests_the_closest():

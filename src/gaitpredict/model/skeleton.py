@@ -15,6 +15,7 @@ subject's scaled OpenSim model (Falisse et al. 2019). Simplifications, each deli
 
 from __future__ import annotations
 
+import copy
 import json
 from dataclasses import dataclass
 from functools import lru_cache
@@ -299,9 +300,14 @@ def _add_masses(mjcf: str, masses, bodies: dict) -> str:
 
 
 @lru_cache(maxsize=8)
-def load_model(cfg: ModelConfig = ModelConfig(), changes: BodyChanges = BodyChanges()) -> mujoco.MjModel:
-    """Compiled model (cached per config and a condition's body changes)."""
+def _compiled(cfg: ModelConfig, changes: BodyChanges) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(build_mjcf(cfg, changes=changes))
+
+
+def load_model(cfg: ModelConfig = ModelConfig(), changes: BodyChanges = BodyChanges()) -> mujoco.MjModel:
+    """The compiled model (compiled once per config and a condition's body changes), a copy of its
+    own: editing it changes nothing for anyone else."""
+    return copy.deepcopy(_compiled(cfg, changes))
 
 
 def qpos_from_coordinates(q: np.ndarray) -> np.ndarray:

@@ -89,13 +89,32 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
     return vec
 
 
+def held_reference(cfg: ScenarioConfig) -> CurveSet:
+    """The reference the simulation tracks: with ``start = "within_stops"``, every stopped or locked
+    coordinate outside the modification space has its curve clipped into its stops (the search
+    cannot move it, and a servo should not pull against the device); those inside the space start
+    clipped through ``start_vector``."""
+    ref = load_reference(cfg.reference)
+    space = {c.name for c in cfg.space.coordinates}
+    held = {n: lim for n, lim in cfg.sim.condition.limits_deg().items() if n not in space}
+    if cfg.start != "within_stops" or not held:
+        return ref
+    values = ref.values.copy()
+    changed = []
+    for name, (low, high) in held.items():
+        j = ref.coordinate_names.index(name)
+        values[j] += np.radians(clip_offsets(ref, name, low, high))
+        changed.append(j)
+    return ref.derived(name=ref.name, positions=ref.positions, values=values, changed=changed)
+
+
 class Context:
     """Per-process state built once per scenario: simulator, reference curves, policy."""
 
     def __init__(self, cfg: ScenarioConfig):
         self.cfg = cfg
         self.sim = Simulator(cfg.sim)
-        self.reference = load_reference(cfg.reference)
+        self.reference = held_reference(cfg)
         self.policy = load_policy(cfg.policy)
         self.space = cfg.space
 
@@ -119,13 +138,13 @@ def context(cfg: ScenarioConfig) -> Context:
 
 def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
     """The objective and its terms; the walk; each constraint's measure (mean over the scored
-    cycles) and whether all hold (every constraint term 0)."""
+    cycles) and whether all hold (a cycle completed and every constraint term 0)."""
     total, terms = O.score(r, cfg.objective)
     keys = [t.key for t in cfg.objective.constraints]
     return {"objective": total, "terms": terms, "cycles": r.cycles_completed, "success": bool(r.success),
             "failure": r.failure, "failure_time_s": float(r.failure_time_s),
             "constraints": O.constraint_measures(r, cfg.objective),
-            "constraints_met": all(terms[k] == 0.0 for k in keys)}
+            "constraints_met": bool(r.cycle_bounds()) and all(terms[k] == 0.0 for k in keys)}
 
 
 def evaluate_task(task: tuple) -> dict:

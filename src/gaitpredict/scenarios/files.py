@@ -31,7 +31,11 @@ def builtin_names() -> list[str]:
 
 def source_of(spec: str) -> tuple[Path, str]:
     """The file a scenario spec names (a built-in name or a .toml path) and its text."""
+    if not spec.strip():
+        raise GaitError("scenario '': expected a built-in scenario name or a .toml file")
     path = Path(spec) if spec.endswith(".toml") or "/" in spec else BUILTIN_DIR / f"{spec}.toml"
+    if path.is_dir():
+        raise GaitError(f"{path}: a directory, not a scenario file")
     if not path.is_file():
         if path.parent == BUILTIN_DIR:
             close = difflib.get_close_matches(spec, builtin_names(), n=1)
@@ -40,7 +44,7 @@ def source_of(spec: str) -> tuple[Path, str]:
                             f"{', '.join(builtin_names())}")
         raise GaitError(f"{path}: no such scenario file")
     try:
-        return path, path.read_text(encoding="utf-8")
+        return path, path.read_text(encoding="utf-8-sig")  # a byte-order mark is allowed
     except (OSError, UnicodeDecodeError) as exc:
         raise GaitError(f"{path}: cannot read the scenario file ({exc})") from None
 
@@ -51,6 +55,8 @@ def parse(text: str, where: str = "scenario") -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise GaitError(f"{where}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise GaitError(f"{where}: not valid TOML (arrays or tables nested too deeply)") from None
     try:
         return _build(Scenario, data, "")
     except ConfigError as exc:
@@ -61,6 +67,7 @@ def load(spec: str, assignments: list[str] = ()) -> tuple[Scenario, str]:
     """The scenario ``spec`` names, with ``--set key=value`` edits, and its file's text; checked
     to compile."""
     from gaitpredict import config as config_util
+    from gaitpredict.predict.evaluate import load_policy, load_reference
 
     path, text = source_of(spec)
     scenario = parse(text, str(path))
@@ -69,7 +76,23 @@ def load(spec: str, assignments: list[str] = ()) -> tuple[Scenario, str]:
         compile_scenario(scenario)
     except ConfigError as exc:
         raise GaitError(f"{path}: {exc}") from None
+    for key, check in (("reference", load_reference), ("policy", load_policy)):
+        try:
+            check(getattr(scenario, key))
+        except GaitError as exc:
+            raise GaitError(f"{path}: {key}: {exc}") from None
     return scenario, text
+
+
+def copy_text(spec: str, name: str) -> str:
+    """The text of scenario ``spec``'s file with its name changed to ``name``: a copy to edit that
+    keeps the file's own keys and comments."""
+    path, text = source_of(spec)
+    parse(text, str(path))  # a bad source is refused
+    new, n = re.subn(r'(?m)^name\s*=\s*(".*?"|\'.*?\')\s*$', f"name = {_scalar(name)}", text, count=1)
+    if not n:
+        raise GaitError(f"{path}: no top-level name = \"...\" line to change")
+    return new
 
 
 # -- reading ------------------------------------------------------------------------------------
@@ -98,7 +121,10 @@ def _build(cls, data, prefix: str):
         msg = str(exc)
         # "Class.field: ..." from the rules: name the key instead
         m = re.match(rf"{cls.__name__}\.(\w+): (.*)", msg)
-        raise ConfigError(f"{_key(prefix, m.group(1))}: {m.group(2)}" if m else f"{prefix or 'scenario'}: {msg}") from None
+        if m:
+            raise ConfigError(f"{_key(prefix, m.group(1))}: {m.group(2)}") from None
+        where = prefix or "scenario"
+        raise ConfigError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
 def _value(typ, v, key: str):
@@ -135,13 +161,19 @@ def dump(scenario: Scenario) -> str:
     return "\n".join(lines).strip() + "\n"
 
 
+def _escape(v: str, keep: str = "") -> str:
+    """A TOML basic string's body: backslashes, quotes and control characters escaped."""
+    out = v.replace("\\", "\\\\").replace('"', '\\"')
+    return "".join(c if c in keep or (c >= " " and c != "\x7f") else f"\\u{ord(c):04x}" for c in out)
+
+
 def _scalar(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
         if "\n" in v:
-            return '"""\n' + v.replace("\\", "\\\\").replace('"""', '\\"""') + '"""'
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            return '"""\n' + _escape(v, keep="\n\t") + '"""'
+        return '"' + _escape(v) + '"'
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
     if isinstance(v, tuple):
@@ -153,15 +185,18 @@ def _is_section(v) -> bool:
     return dataclasses.is_dataclass(v)
 
 
-def _is_section_list(v) -> bool:
-    return isinstance(v, tuple) and len(v) > 0 and dataclasses.is_dataclass(v[0])
+def _holds_sections(typ) -> bool:
+    """Whether an annotation is a tuple of sections (an array of tables)."""
+    args = typing.get_args(typ)
+    return typing.get_origin(typ) is tuple and bool(args) and dataclasses.is_dataclass(args[0])
 
 
 def _table(obj, prefix: str, lines: list[str]) -> None:
     later = []
+    hints = typing.get_type_hints(type(obj))
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        if _is_section(v) or _is_section_list(v):
+        if _is_section(v) or _holds_sections(hints[f.name]):
             later.append((f.name, v))
         elif v is None:
             lines.append(f"# {f.name} = (none)")
@@ -172,6 +207,8 @@ def _table(obj, prefix: str, lines: list[str]) -> None:
         if _is_section(v):
             lines += ["", f"[{key}]"]
             _table(v, key, lines)
+        elif not v:
+            lines += ["", f"# [[{key}]]: none"]
         else:
             for item in v:
                 lines += ["", f"[[{key}]]"]

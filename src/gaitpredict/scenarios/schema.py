@@ -27,6 +27,9 @@ from gaitpredict.sim.config import SimConfig
 
 _COORDINATE = name_in(C.COORDINATES, "a coordinate of the model")
 _TEXT = Rule("a non-empty text", lambda s: s.strip() != "")
+#: A scenario's name names its run directories: letters, digits, "_" and "-" only.
+NAME = Rule("a name of letters, digits, '_' and '-'", lambda s: s != "" and s.replace("_", "").replace("-", "").isalnum()
+            and s.isascii())
 
 
 @checked(coordinate=_COORDINATE, measure=one_of(*O.MEASURES), tolerance=NON_NEGATIVE, weight=NON_NEGATIVE)
@@ -189,7 +192,7 @@ class Search:
             raise ConfigError(f"search.coordinates: {', '.join(twice)} listed twice")
 
 
-@checked(name=_TEXT, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=one_of("built-in"), cycles=at_least(1),
+@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=one_of("built-in"), cycles=at_least(1),
          scored_cycles=at_least(1), start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True, kw_only=True)
 class Scenario:

@@ -15,7 +15,6 @@ an exception.
 
 from __future__ import annotations
 
-import copy
 import math
 
 import mujoco
@@ -44,7 +43,7 @@ class Simulator:
         self.cfg = cfg
         # its own model (the condition edits it) and data: alone, they are the physics; in a group,
         # the reset's workspace, the group's batch stepping one shared model with this one's limits
-        self.model = copy.deepcopy(skeleton.load_model(cfg.model, cfg.condition.body()))
+        self.model = skeleton.load_model(cfg.model, cfg.condition.body())
         self.data = mujoco.MjData(self.model)
         self._physics, self._slot = (OwnData(self.model, self.data), 0) if _slot is None else _slot
         self.dt = self.model.opt.timestep
