@@ -17,6 +17,16 @@ from gaitpredict import kernels
 from gaitpredict.errors import GaitError
 
 
+def forward(layers, x: np.ndarray) -> np.ndarray:
+    """The tanh MLP (the network ``ppo`` trains) on float32 rows ``x``: ``layers`` are (W (in x
+    out), b) pairs; tanh after every layer but the last."""
+    for k, (W, b) in enumerate(layers):
+        x = x @ W + b
+        if k < len(layers) - 1:
+            np.tanh(x, out=x)
+    return x
+
+
 @dataclass(frozen=True)
 class NumpyPolicy:
     """Deterministic policy: action = tanh-free linear head of a tanh MLP on normalised obs."""
@@ -47,12 +57,7 @@ class NumpyPolicy:
                         out)
             return out
         x = np.clip((obs - self.obs_mean) / self.obs_std, -10.0, 10.0).astype(np.float32)
-        n = len(self.weights)
-        for i in range(n):
-            x = x @ self.weights[i] + self.biases[i]
-            if i < n - 1:
-                x = np.tanh(x)
-        return x.astype(np.float64)
+        return forward(list(zip(self.weights, self.biases)), x).astype(np.float64)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The policy as the arrays of its .npz (weights and biases as float32)."""

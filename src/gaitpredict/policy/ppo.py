@@ -38,7 +38,7 @@ from gaitpredict.config import (
     one_of,
 )
 from gaitpredict.policy.env import EnvConfig
-from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.policy.mlp import NumpyPolicy, forward
 from gaitpredict.provenance import git_hash
 
 #: A 1-based cycle selection such as "1-8", "3" or "1,4,9-11" (``curveset.select``).
@@ -227,7 +227,7 @@ def _work(remote, task, clips, cfg, n_env, seed_seq, snapshot) -> None:
 
         for t in range(T):
             x = _normalise(obs, mean, inv_std)
-            mu = _forward(actor, x)
+            mu = forward(actor, x)
             a = mu + std * rng.standard_normal(mu.shape)
             out.raw_obs[t], out.obs[t], out.act[t] = obs, x, a
             for i in range(n_env):
@@ -344,15 +344,6 @@ def _numpy_layers(net) -> list[tuple[np.ndarray, np.ndarray]]:
 def _normalise(obs: np.ndarray, mean: np.ndarray, inv_std: np.ndarray) -> np.ndarray:
     """Observations as the networks see them (float32, clipped at 10 standard deviations)."""
     return np.clip((obs - mean) * inv_std, -10, 10).astype(np.float32)
-
-
-def _forward(layers, x: np.ndarray) -> np.ndarray:
-    """The MLP of ``_mlp`` on float32 rows, in numpy."""
-    for k, (W, b) in enumerate(layers):
-        x = x @ W + b
-        if k < len(layers) - 1:
-            np.tanh(x, out=x)
-    return x
 
 
 def gae(rew: np.ndarray, val: np.ndarray, last_val: np.ndarray, done: np.ndarray, gamma: float,
