@@ -6,11 +6,13 @@ and an interrupted one resumed. Then each run's figures go to docs/results/scena
 prediction, robustness, realism and the compensations of the 13th cycle against the reference.
 
   .venv/bin/python benchmarks/scenarios.py [--runs runs/scenarios] [--only NAME ...]
+  .venv/bin/python benchmarks/scenarios.py --table      # the docs table, from docs/results/scenarios
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 import time
@@ -62,11 +64,37 @@ def summary(name: str, run_dir: Path, wall_s: float) -> dict:
     }
 
 
+def table() -> str:
+    """The markdown table of docs/prediction.md, one row per scenario's JSON."""
+    rows = ["| scenario | walked | constraints (mean of the scored cycles) | robustness: walked / constraints held | "
+            "flight % | double support % | stance R / L % | GRF p95 BW | step time asymmetry % | speed m/s | "
+            "human-like | generations / search time |", "|" + "---|" * 12]
+    for path in sorted(OUT.glob("*.json")):
+        d = json.loads(path.read_text())
+        m = d["realism"]["mean"] or {}
+        cons = "; ".join(f"{c['description']}: {c['mean_scored']:.1f} {'met' if c['violation'] == 0 else 'NOT met'}"
+                         if c["mean_scored"] is not None else f"{c['description']}: not scored" for c in d["constraints"])
+        r = d["robustness"]
+
+        def f(k, fmt="{:.1f}", m=m):
+            return fmt.format(m[k]) if m.get(k) is not None else "-"
+        rows.append(f"| `{d['scenario']}` | {d['walked']} | {cons or 'none'} | {r['walked']}/{r['n']} / "
+                    f"{r['constraints_held']} | {f('flight_pct')} | {f('double_support_pct')} | "
+                    f"{f('stance_r_pct', '{:.0f}')} / {f('stance_l_pct', '{:.0f}')} | {f('grf_p95_bw', '{:.2f}')} | "
+                    f"{f('step_time_asym_pct')} | {f('speed_m_s', '{:.2f}')} | "
+                    f"{'yes' if d['realism']['human_like'] else 'no'} | {d['generations']} / {d['search_wall_s']:.0f} s |")
+    return "\n".join(rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", default="runs/scenarios")
     ap.add_argument("--only", nargs="*", default=None)
+    ap.add_argument("--table", action="store_true", help="print the docs table and stop")
     args = ap.parse_args()
+    if args.table:
+        print(table())
+        return
     OUT.mkdir(parents=True, exist_ok=True)
     for name in args.only or files.builtin_names():
         run_dir = Path(args.runs) / name
