@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gaitpredict.policy.ppo import PPOConfig, Trainer, _replay, make_envs
+from gaitpredict.policy.collect import _replay, make_envs
+from gaitpredict.policy.ppo import PPOConfig, Trainer
 
 OUT = Path(__file__).parent / "results" / "checkpoint.json"
 REPEATS = 20

@@ -22,7 +22,8 @@ from pathlib import Path
 import mujoco
 
 from gaitpredict.curves.curveset import default_library
-from gaitpredict.policy.ppo import PPOConfig, Trainer, make_envs
+from gaitpredict.policy.collect import make_envs
+from gaitpredict.policy.ppo import PPOConfig, Trainer
 from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parent / "results" / "train.json"
@@ -53,7 +54,9 @@ def environments_alone(init_from: str, iterations: int = 500) -> dict:
     import numpy as np
 
     from gaitpredict.policy.env import step_envs
-    from gaitpredict.policy.ppo import _forward, _normalise, _numpy_layers
+    from gaitpredict.policy.collect import _normalise
+    from gaitpredict.policy.mlp import forward
+    from gaitpredict.policy.ppo import _numpy_layers
 
     cfg = PPOConfig(init_from=init_from)
     with tempfile.TemporaryDirectory() as tmp:
@@ -82,7 +85,7 @@ def environments_alone(init_from: str, iterations: int = 500) -> dict:
     intervals = []  # (environment, integration state before, servo targets) of every stepped interval
     for k in range(iterations):
         t_bare += bare_chunk(k)
-        actions = _forward(actor, _normalise(obs, mean, inv_std)) + std * rng.standard_normal((16, 23))
+        actions = forward(actor, _normalise(obs, mean, inv_std)) + std * rng.standard_normal((16, 23))
         before = physics.batch.state.copy()
         t0 = time.perf_counter()
         obs, _, term, trunc, _, _ = step_envs(envs, actions)

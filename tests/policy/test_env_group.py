@@ -6,9 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gaitpredict.policy.collect import make_envs
 from gaitpredict.policy.env import EnvConfig, ImitationEnv, step_envs
 from gaitpredict.policy.mlp import shipped_policy
-from gaitpredict.policy.ppo import make_envs
 from gaitpredict.sim.simulator import Simulator
 
 

@@ -6,7 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gaitpredict.policy.ppo import Rollouts, RunningNorm, Trainer, gae
+from gaitpredict.policy.collect import Rollouts
+from gaitpredict.policy.ppo import RunningNorm, Trainer, gae
 
 
 def test_gae_hand_worked_with_an_episode_end():
