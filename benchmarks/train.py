@@ -53,8 +53,8 @@ def environments_alone(init_from: str, iterations: int = 500) -> dict:
     replayed by bare mj_step, interleaved with bare chunks as well."""
     import numpy as np
 
-    from gaitpredict.policy.env import step_envs
     from gaitpredict.policy.collect import _normalise
+    from gaitpredict.policy.env import step_envs
     from gaitpredict.policy.mlp import forward
     from gaitpredict.policy.ppo import _numpy_layers
 
