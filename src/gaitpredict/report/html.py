@@ -190,9 +190,9 @@ def _limits(scen) -> dict[str, list[tuple[str, float]]]:
         if p["measure"] != "range":
             out.setdefault(p["coordinate"], []).append((p["bound"].replace("_", " ") + f" {p['limit']:g}", p["limit"]))
     for name, (lo, hi) in scen.sim.condition.limits_deg().items():
-        for label, v in (("stop", lo), ("stop", hi)):
-            if np.isfinite(v) and (label, v) not in out.get(name, []):
-                out.setdefault(name, []).append((label, v))
+        for v in (lo, hi):
+            if np.isfinite(v) and v not in [x for _, x in out.get(name, [])]:  # one line per value
+                out.setdefault(name, []).append(("stop", v))
     return out
 
 
