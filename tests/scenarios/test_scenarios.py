@@ -226,3 +226,16 @@ def test_each_scenario_runs_end_to_end_for_two_generations(tmp_path, spec, capsy
     pred = json.loads((run / "prediction.json").read_text())
     assert pred["generations"] == 2 and pred["reproduced"] and pred["scenario"] == resolved.name
     assert len(pred["constraints"]) == len(compile_scenario(resolved).scenario.objective.constraints)
+
+
+def test_list_and_show_on_the_command_line(capsys):
+    from gaitpredict.cli import main
+
+    assert main(["scenarios", "list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in BUILTIN)
+    assert main(["scenarios", "show", "leg_length_left_2cm", "--set", "condition.sole.left_cm=3"]) == 0
+    shown = files.parse(capsys.readouterr().out, "shown")
+    assert shown.condition.sole.left_cm == 3.0 and shown.name == "leg_length_left_2cm"
+    assert main(["scenarios", "show", "leg_length_left_2cm", "--set", "condition.sole.left_cm=30"]) == 2
+    assert "condition.sole.left_cm" in capsys.readouterr().err
