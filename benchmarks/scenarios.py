@@ -18,13 +18,16 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
+from gaitpredict.model import skeleton
 from gaitpredict.predict import compensation
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
+from gaitpredict.sim.reference import reference_qpos_qvel
 from gaitpredict.sim.rollout import Rollout
 
 OUT = Path(__file__).parents[1] / "docs" / "results" / "scenarios"
@@ -42,6 +45,19 @@ def run(name: str, run_dir: Path) -> float:
     return time.perf_counter() - t0
 
 
+def hip_height_difference_cm(model, qpos: np.ndarray) -> float:
+    """Mean height of the right hip centre above the left (cm) over the rows of ``qpos``: pelvic
+    obliquity as a clinician reads it (positive: the right side higher, hip hiking on the right)."""
+    data = mujoco.MjData(model)
+    right, left = model.body("femur_r").id, model.body("femur_l").id
+    out = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out.append(data.xpos[right][1] - data.xpos[left][1])
+    return round(100.0 * float(np.mean(out)), 2)
+
+
 def summary(name: str, run_dir: Path, wall_s: float) -> dict:
     cfg = load_config(run_dir)
     pred = E.load_json(run_dir / "prediction.json")
@@ -51,6 +67,12 @@ def summary(name: str, run_dir: Path, wall_s: float) -> dict:
     bounds = rollout.cycle_bounds()
     k = min(12, len(bounds) - 1)
     comp = compensation.compensations(compensation.cycle_coordinates(rollout, k), ref) if k >= 0 else []
+    model = skeleton.load_model(cfg.scenario.sim.model, cfg.scenario.sim.condition.body())
+    scored = bounds[-cfg.scenario.objective.scored_cycles:]
+    hips = None if not scored else {
+        "prediction": hip_height_difference_cm(model, rollout.qpos[scored[0][0]:scored[-1][1]:10]),
+        "reference": hip_height_difference_cm(skeleton.load_model(), reference_qpos_qvel(
+            skeleton.load_model(), E.load_reference(cfg.scenario.reference), np.linspace(0, 1, 100, endpoint=False))[0])}
     return {
         "scenario": name, "title": cfg.scenario.title, "run": str(run_dir),
         "walked": f"{pred['cycles_completed']} of {pred['cycles_target']}", "success": pred["success"],
@@ -60,7 +82,7 @@ def summary(name: str, run_dir: Path, wall_s: float) -> dict:
         "generations": pred["generations"], "evaluations": pred["evaluations"], "search_wall_s": pred["search_wall_s"],
         "command_wall_s": None if np.isnan(wall_s) else round(wall_s, 1),
         "realism": {k2: pred["realism"].get(k2) for k2 in ("human_like", "mean", "checks")},
-        "compensation_cycle": k + 1, "compensations": comp,
+        "right_hip_above_left_cm": hips, "compensation_cycle": k + 1, "compensations": comp,
     }
 
 
