@@ -3,7 +3,8 @@
 Each scenario runs as ``gaitpredict predict --scenario NAME --run-dir RUNS/NAME`` (its default
 budget, robustness over 100 start phases, the report), one after the other; a finished run is kept
 and an interrupted one resumed. Then each run's figures go to docs/results/scenarios/NAME.json:
-prediction, robustness, realism and the compensations of the 13th cycle against the reference.
+prediction, robustness, realism, pelvic obliquity, push-off and stride against the same policy's
+walk without the condition, and the compensations of the 13th cycle against the reference.
 
   .venv/bin/python benchmarks/scenarios.py [--runs runs/scenarios] [--only NAME ...]
   .venv/bin/python benchmarks/scenarios.py --table      # the docs table, from docs/results/scenarios
@@ -21,14 +22,17 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from gaitpredict import coordinates as C
 from gaitpredict.model import skeleton
 from gaitpredict.predict import compensation
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
+from gaitpredict.sim.realism import body_weight_n
 from gaitpredict.sim.reference import reference_qpos_qvel
 from gaitpredict.sim.rollout import Rollout
+from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parents[1] / "docs" / "results" / "scenarios"
 
@@ -58,7 +62,30 @@ def hip_height_difference_cm(model, qpos: np.ndarray) -> float:
     return round(100.0 * float(np.mean(out)), 2)
 
 
-def summary(name: str, run_dir: Path, wall_s: float) -> dict:
+def walk_measures(rollout: Rollout, body_weight_n: float, scored: int) -> dict | None:
+    """Push-off and stride of the scored cycles: each foot's peak forward (propulsive) ground force
+    (body weights), the right ankle's peak plantarflexion (deg), stride time (s), forward speed (m/s)."""
+    b = rollout.cycle_bounds()[-scored:]
+    if not b:
+        return None
+    ankle = 7 + C.ACTUATED.index("ankle_angle_r")
+    span = (b[-1][1] - b[0][0]) * rollout.dt_s
+    return {"propulsive_peak_r_bw": round(float(np.mean([rollout.grf_n[a:e, 0, 0].max() for a, e in b])) / body_weight_n, 3),
+            "propulsive_peak_l_bw": round(float(np.mean([rollout.grf_n[a:e, 1, 0].max() for a, e in b])) / body_weight_n, 3),
+            "ankle_r_peak_plantarflexion_deg": round(float(np.mean([-np.degrees(rollout.qpos[a:e, ankle].min())
+                                                                    for a, e in b])), 2),
+            "stride_s": round(span / len(b), 3),
+            "speed_m_s": round(float(rollout.qpos[b[-1][1], 0] - rollout.qpos[b[0][0], 0]) / span, 3)}
+
+
+def baseline() -> dict:
+    """The same measures of the shipped policy walking the unmodified C0-1 with no condition."""
+    sim = Simulator()
+    r = sim.run(E.load_reference("C0-1"), cycles=15, policy=E.load_policy("shipped"))
+    return walk_measures(r, body_weight_n(sim.model), 10)
+
+
+def summary(name: str, run_dir: Path, wall_s: float, normal: dict) -> dict:
     cfg = load_config(run_dir)
     pred = E.load_json(run_dir / "prediction.json")
     rob = E.load_json(run_dir / "robustness.json")
@@ -82,7 +109,9 @@ def summary(name: str, run_dir: Path, wall_s: float) -> dict:
         "generations": pred["generations"], "evaluations": pred["evaluations"], "search_wall_s": pred["search_wall_s"],
         "command_wall_s": None if np.isnan(wall_s) else round(wall_s, 1),
         "realism": {k2: pred["realism"].get(k2) for k2 in ("human_like", "mean", "checks")},
-        "right_hip_above_left_cm": hips, "compensation_cycle": k + 1, "compensations": comp,
+        "right_hip_above_left_cm": hips,
+        "walk": walk_measures(rollout, body_weight_n(model), cfg.scenario.objective.scored_cycles),
+        "walk_without_condition": normal, "compensation_cycle": k + 1, "compensations": comp,
     }
 
 
@@ -118,10 +147,11 @@ def main() -> None:
         print(table())
         return
     OUT.mkdir(parents=True, exist_ok=True)
+    normal = baseline()
     for name in args.only or files.builtin_names():
         run_dir = Path(args.runs) / name
         wall = run(name, run_dir)
-        write_json(OUT / f"{name}.json", summary(name, run_dir, wall))
+        write_json(OUT / f"{name}.json", summary(name, run_dir, wall, normal))
         print(f"{name}: {OUT / f'{name}.json'}", flush=True)
 
 
