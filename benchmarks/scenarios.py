@@ -29,6 +29,7 @@ from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
+from gaitpredict.sim import realism
 from gaitpredict.sim.realism import body_weight_n
 from gaitpredict.sim.reference import reference_qpos_qvel
 from gaitpredict.sim.rollout import Rollout
@@ -80,9 +81,10 @@ def walk_measures(rollout: Rollout, body_weight_n: float, scored: int) -> dict |
 
 def baseline() -> dict:
     """The same measures of the shipped policy walking the unmodified C0-1 with no condition."""
-    sim = Simulator()
-    r = sim.run(E.load_reference("C0-1"), cycles=15, policy=E.load_policy("shipped"))
-    return walk_measures(r, body_weight_n(sim.model), 10)
+    sim, ref = Simulator(), E.load_reference("C0-1")
+    r = sim.run(ref, cycles=15, policy=E.load_policy("shipped"))
+    real = realism.summary(r, ref, threshold_n=sim.cfg.contact_threshold_n, skip=5, model=sim.model)
+    return walk_measures(r, body_weight_n(sim.model), 10) | {"realism": real["mean"]}
 
 
 def summary(name: str, run_dir: Path, wall_s: float, normal: dict) -> dict:
