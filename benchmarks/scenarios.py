@@ -117,25 +117,33 @@ def summary(name: str, run_dir: Path, wall_s: float, normal: dict) -> dict:
     }
 
 
+def _row(name, walked, cons, rob, m, walk, human, search) -> str:
+    def f(k, fmt="{:.1f}"):
+        return fmt.format(m[k]) if m.get(k) is not None else "-"
+    push = f"{walk['propulsive_peak_r_bw']:.2f} / {walk['propulsive_peak_l_bw']:.2f}" if walk else "-"
+    return (f"| {name} | {walked} | {cons} | {rob} | {f('flight_pct')} | {f('double_support_pct')} | "
+            f"{f('stance_r_pct', '{:.0f}')} / {f('stance_l_pct', '{:.0f}')} | {f('grf_p95_bw', '{:.2f}')} | {push} | "
+            f"{f('step_length_asym_pct')} | {f('speed_m_s', '{:.2f}')} | {human} | {search} |")
+
+
 def table() -> str:
-    """The markdown table of docs/prediction.md, one row per scenario's JSON."""
+    """The markdown table of docs/prediction.md, one row per scenario's JSON, after the policy's
+    walk without a condition."""
     rows = ["| scenario | walked | constraints (mean of the scored cycles) | robustness: walked / constraints held | "
-            "flight % | double support % | stance R / L % | GRF p95 BW | step time asymmetry % | speed m/s | "
-            "human-like | generations / search time |", "|" + "---|" * 12]
-    for path in sorted(OUT.glob("*.json")):
-        d = json.loads(path.read_text())
-        m = d["realism"]["mean"] or {}
+            "flight % | double support % | stance R / L % | GRF p95 BW | push-off R / L BW | step length asymmetry % | "
+            "speed m/s | human-like | generations / search time |", "|" + "---|" * 13]
+    results = [json.loads(p.read_text()) for p in sorted(OUT.glob("*.json"))]
+    if results:
+        normal = results[0]["walk_without_condition"]
+        rows.append(_row("no condition (C0-1)", "15 of 15", "-", "-", normal["realism"], normal, "-", "-"))
+    for d in results:
         cons = "; ".join(f"{c['description']}: {c['mean_scored']:.1f} {'met' if c['violation'] == 0 else 'NOT met'}"
                          if c["mean_scored"] is not None else f"{c['description']}: not scored" for c in d["constraints"])
         r = d["robustness"]
-
-        def f(k, fmt="{:.1f}", m=m):
-            return fmt.format(m[k]) if m.get(k) is not None else "-"
-        rows.append(f"| `{d['scenario']}` | {d['walked']} | {cons or 'none'} | {r['walked']}/{r['n']} / "
-                    f"{r['constraints_held']} | {f('flight_pct')} | {f('double_support_pct')} | "
-                    f"{f('stance_r_pct', '{:.0f}')} / {f('stance_l_pct', '{:.0f}')} | {f('grf_p95_bw', '{:.2f}')} | "
-                    f"{f('step_time_asym_pct')} | {f('speed_m_s', '{:.2f}')} | "
-                    f"{'yes' if d['realism']['human_like'] else 'no'} | {d['generations']} / {d['search_wall_s']:.0f} s |")
+        rows.append(_row(f"`{d['scenario']}`", d["walked"], cons or "none",
+                         f"{r['walked']}/{r['n']} / {r['constraints_held']}", d["realism"]["mean"] or {}, d.get("walk"),
+                         "yes" if d["realism"]["human_like"] else "no",
+                         f"{d['generations']} / {d['search_wall_s']:.0f} s"))
     return "\n".join(rows)
 
 
