@@ -79,15 +79,16 @@ def walk_measures(rollout: Rollout, body_weight_n: float, scored: int) -> dict |
             "speed_m_s": round(float(rollout.qpos[b[-1][1], 0] - rollout.qpos[b[0][0], 0]) / span, 3)}
 
 
-def baseline() -> dict:
-    """The same measures of the shipped policy walking the unmodified C0-1 with no condition."""
+def baseline() -> tuple[dict, np.ndarray]:
+    """The same measures of the shipped policy walking the unmodified C0-1 with no condition, and
+    its 13th cycle's coordinates."""
     sim, ref = Simulator(), E.load_reference("C0-1")
     r = sim.run(ref, cycles=15, policy=E.load_policy("shipped"))
     real = realism.summary(r, ref, threshold_n=sim.cfg.contact_threshold_n, skip=5, model=sim.model)
-    return walk_measures(r, body_weight_n(sim.model), 10) | {"realism": real["mean"]}
+    return walk_measures(r, body_weight_n(sim.model), 10) | {"realism": real["mean"]}, compensation.cycle_coordinates(r, 12)
 
 
-def summary(name: str, run_dir: Path, wall_s: float, normal: dict) -> dict:
+def summary(name: str, run_dir: Path, wall_s: float, normal: tuple[dict, np.ndarray]) -> dict:
     cfg = load_config(run_dir)
     pred = E.load_json(run_dir / "prediction.json")
     rob = E.load_json(run_dir / "robustness.json")
@@ -95,7 +96,9 @@ def summary(name: str, run_dir: Path, wall_s: float, normal: dict) -> dict:
     ref = compensation.reference_cycle(E.load_reference(cfg.scenario.reference))
     bounds = rollout.cycle_bounds()
     k = min(12, len(bounds) - 1)
-    comp = compensation.compensations(compensation.cycle_coordinates(rollout, k), ref) if k >= 0 else []
+    cycle = compensation.cycle_coordinates(rollout, k) if k >= 0 else None
+    comp = compensation.compensations(cycle, ref) if cycle is not None else []
+    comp_walk = compensation.compensations(cycle, normal[1]) if cycle is not None else []
     model = skeleton.load_model(cfg.scenario.sim.model, cfg.scenario.sim.condition.body())
     scored = bounds[-cfg.scenario.objective.scored_cycles:]
     hips = None if not scored else {
@@ -113,7 +116,8 @@ def summary(name: str, run_dir: Path, wall_s: float, normal: dict) -> dict:
         "realism": {k2: pred["realism"].get(k2) for k2 in ("human_like", "mean", "checks")},
         "right_hip_above_left_cm": hips,
         "walk": walk_measures(rollout, body_weight_n(model), cfg.scenario.objective.scored_cycles),
-        "walk_without_condition": normal, "compensation_cycle": k + 1, "compensations": comp,
+        "walk_without_condition": normal[0], "compensation_cycle": k + 1, "compensations": comp,
+        "compensations_vs_walk_without_condition": comp_walk,
     }
 
 
