@@ -119,6 +119,8 @@ coordinates = [{ name = "pelvis_list", low = -5.0, high = 5.0 }]
     (_MINIMAL.replace("[search]", "[search]\nrestarts = 'ipoop'"), r"search.restarts: .*did you mean 'ipop'"),
     ('subject = "me"\n' + _MINIMAL, r"subject: expected one of built-in"),
     (_MINIMAL.replace('title = "x"', "title = 3"), r"title: expected a string, found 3"),
+    (_MINIMAL + "[[condition.stops]]\ncoordinate = 'knee_angle_r'\nmin_deg = 'none'\n",
+     r"condition.stops\[0\].min_deg: expected a number, found 'none'"),
     (_MINIMAL.replace('name = "x"', 'name = "../escape"'), r"name: expected a name of letters, digits"),
     (_MINIMAL.replace('name = "x"', 'name = "a/b"'), r"name: expected a name of letters, digits"),
     (_MINIMAL + "description = " + "[" * 3000 + "]" * 3000 + "\n", r"nested too deeply"),

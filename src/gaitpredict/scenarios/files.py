@@ -130,9 +130,7 @@ def _build(cls, data, prefix: str):
 def _value(typ, v, key: str):
     origin = typing.get_origin(typ)
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(typ) if a is not type(None)]
-        if isinstance(v, str) and v.lower() == "none" and type(None) in typing.get_args(typ):
-            return None
+        args = [a for a in typing.get_args(typ) if a is not type(None)]  # no value: the key left out
         return _value(args[0], v, key) if len(args) == 1 else v
     if dataclasses.is_dataclass(typ):
         return _build(typ, v, key)
