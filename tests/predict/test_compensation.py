@@ -1,6 +1,8 @@
 """What emerged: gait cycles resampled from rollouts, GaitCycles and CurveSets, and the per-coordinate
 comparison, on synthetic cases whose answers are known."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from gaitpredict.model import skeleton
 from gaitpredict.predict import compensation as P
 from gaitpredict.sim.rollout import Rollout
 
-TX = C.index("pelvis_tx")
+TX, TZ = C.index("pelvis_tx"), C.index("pelvis_tz")
 
 
 def test_reference_cycle_is_one_cycle_from_zero(library):
@@ -18,9 +20,10 @@ def test_reference_cycle_is_one_cycle_from_zero(library):
     q = P.reference_cycle(curves)
     assert q.shape == (101, 29)
     exact = curves.evaluate(np.linspace(0, 1, 101))[0]
-    others = [j for j in range(29) if j != TX]
+    others = [j for j in range(29) if j not in (TX, TZ)]
     np.testing.assert_allclose(q[:, others], exact[:, others], atol=1e-6)
-    assert q[0, TX] == 0.0
+    assert q[0, TX] == q[0, TZ] == 0.0  # progression and lateral position from the cycle's start
+    np.testing.assert_allclose(q[:, TZ], exact[:, TZ] - exact[0, TZ], atol=1e-6)
     np.testing.assert_allclose(q[:, TX], exact[:, TX] - exact[0, TX], atol=1e-6)
     assert q[-1, TX] == pytest.approx(curves.stride_length_m, abs=1e-6)  # one stride forward
 
@@ -33,9 +36,10 @@ def test_gait_cycle_samples_wrap_and_progress():
     cyc = GaitCycle(info, values, 1.1, 1.3, np.zeros(29))
     out = P.gait_cycle_samples(cyc)
     assert out.shape == (101, 29)
-    others = [j for j in range(29) if j != TX]
+    others = [j for j in range(29) if j not in (TX, TZ)]
     np.testing.assert_allclose(out[:n, others], values[:, others], atol=1e-12)  # samples at k / n
     np.testing.assert_allclose(out[n, others], values[0, others], atol=1e-12)  # 100 % is 0 % again
+    np.testing.assert_allclose(out[:n, TZ], values[:, TZ] - values[0, TZ], atol=1e-12)
     grid = np.linspace(0, 1, 101)
     expected_tx = 1.3 * grid + np.append(values[:, TX], values[0, TX]) - values[0, TX]
     np.testing.assert_allclose(out[:, TX], expected_tx, atol=1e-12)
@@ -67,9 +71,10 @@ def test_cycle_coordinates_resample_heel_strike_to_heel_strike(library, start_ph
         assert phases[0] == pytest.approx(k + 1 if start_phase else k, abs=0.01)
         assert phases[-1] == pytest.approx(phases[0] + 1, abs=0.01)
         want = curves.targets(phases)
-        want[:, TX] -= want[0, TX]
-        # (linear interpolation between 2 ms rows: 1e-4 rad; one row off would be about 1e-2)
-        np.testing.assert_allclose(got, want, atol=1e-4)
+        want[:, [TX, TZ]] -= want[0, [TX, TZ]]
+        # (linear interpolation between 2 ms rows: 1e-4 rad, and the turn into the cycle's direction
+        # of progression, here under 2e-4 rad; one row off would be about 1e-2)
+        np.testing.assert_allclose(got, want, atol=3e-4)
     assert P.cycle_coordinates(r, 2) is None  # not completed
 
 
@@ -117,3 +122,18 @@ def test_compensations_rows():
         if name not in ("knee_angle_r", "pelvis_ty"):
             assert r["range_change"] == 0.0 and r["mean_change"] == 0.0, name
     assert all(isinstance(v, float) for r in rows for k_, v in r.items() if k_ not in ("coordinate", "unit"))
+
+
+def test_cycle_coordinates_are_the_same_whichever_way_the_walk_heads(library):
+    """A walk turned about the vertical (and moved) gives the same cycle: the gait lab's frame of
+    progression, not the world's."""
+    from scipy.spatial.transform import Rotation
+
+    r = _rollout_following(library[0], 1.2)
+    plain = P.cycle_coordinates(r, 0)
+    turned = copy.deepcopy(r)
+    turn = Rotation.from_euler("y", 1.9)  # about 109 deg away from +x
+    turned.qpos[:, 0:3] = turn.apply(r.qpos[:, 0:3]) + [3.0, 0.0, -2.0]
+    q = (turn * Rotation.from_quat(r.qpos[:, [4, 5, 6, 3]])).as_quat()
+    turned.qpos[:, 3], turned.qpos[:, 4:7] = q[:, 3], q[:, 0:3]
+    np.testing.assert_allclose(P.cycle_coordinates(turned, 0), plain, atol=1e-9)
