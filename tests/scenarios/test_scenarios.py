@@ -117,6 +117,7 @@ coordinates = [{ name = "pelvis_list", low = -5.0, high = 5.0 }]
     (_MINIMAL + "[objective]\nfailure_weight = -3\n", r"objective.failure_weight: expected more than 0"),
     (_MINIMAL.replace("[search]", "[search]\nmax_minutes = nan"), r"search.max_minutes: expected a finite number"),
     (_MINIMAL.replace("[search]", "[search]\nrestarts = 'ipoop'"), r"search.restarts: .*did you mean 'ipop'"),
+    ("cycles = 1000000000000\n" + _MINIMAL, r"cycles: expected a value in \[1, 100\]"),
     ('subject = "me"\n' + _MINIMAL, r"subject: expected one of built-in"),
     (_MINIMAL.replace('title = "x"', "title = 3"), r"title: expected a string, found 3"),
     (_MINIMAL + "[[condition.stops]]\ncoordinate = 'knee_angle_r'\nmin_deg = 'none'\n",

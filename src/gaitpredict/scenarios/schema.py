@@ -192,7 +192,7 @@ class Search:
             raise ConfigError(f"search.coordinates: {', '.join(twice)} listed twice")
 
 
-@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=one_of("built-in"), cycles=at_least(1),
+@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=one_of("built-in"), cycles=between(1, 100),
          scored_cycles=at_least(1), start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
