@@ -242,3 +242,14 @@ def test_list_and_show_on_the_command_line(capsys):
     assert shown.condition.sole.left_cm == 3.0 and shown.name == "leg_length_left_2cm"
     assert main(["scenarios", "show", "leg_length_left_2cm", "--set", "condition.sole.left_cm=30"]) == 2
     assert "condition.sole.left_cm" in capsys.readouterr().err
+
+
+def test_optional_terms_enter_the_objective_with_their_weights():
+    s = files.load("added_mass_right_shank_2kg", ["objective.grf_peak.weight=2", "objective.flight.weight=3",
+                                                  "objective.grf_symmetry.weight=0.5", "condition.speed_m_s=1.2"])[0]
+    terms = {t.name: t for t in compile_scenario(s).scenario.objective.terms}
+    assert {k: terms[k].weight for k in ("grf_peak", "flight", "grf_symmetry", "speed", "effort")} == {
+        "grf_peak": 2.0, "flight": 3.0, "grf_symmetry": 0.5, "speed": 10.0, "effort": 0.001}
+    # the body weight the GRF peak is scored against includes the added 2 kg
+    assert dict(terms["grf_peak"].params)["body_weight_n"] == pytest.approx((62.0 + 2.0) * 9.81, rel=0.02)
+    assert dict(terms["speed"].params)["target_m_s"] == 1.2

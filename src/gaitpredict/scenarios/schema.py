@@ -13,17 +13,20 @@ file gives its own constraint for that coordinate and measure, or ``device_const
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from gaitpredict import coordinates as C
 from gaitpredict.config import NON_NEGATIVE, POSITIVE, Rule, at_least, between, checked, name_in, one_of
 from gaitpredict.curves.modification import CoordinateBounds, ModificationSpace
 from gaitpredict.errors import ConfigError
+from gaitpredict.model import skeleton
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.evaluate import ScenarioConfig
 from gaitpredict.predict.run import PredictConfig
 from gaitpredict.sim.condition import ConditionConfig
 from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.realism import body_weight_n
 
 _COORDINATE = name_in(C.COORDINATES, "a coordinate of the model")
 _TEXT = Rule("a non-empty text", lambda s: s.strip() != "")
@@ -221,10 +224,6 @@ class Scenario:
 def check_against_model(condition: ConditionConfig) -> None:
     """A one-line ConfigError for a stop or lock that leaves a joint no room within the model's
     range of motion."""
-    import math
-
-    from gaitpredict.model import skeleton
-
     model = skeleton.load_model()
     for name, (lo, hi) in condition.limits_deg().items():
         mlo, mhi = (math.degrees(v) for v in model.joint(name).range)
@@ -268,9 +267,6 @@ def objective_config(scenario: Scenario) -> O.ObjectiveConfig:
         terms.append(O.Term("flight", obj.flight.weight, (("threshold_n", obj.flight.threshold_n),
                                                            ("tolerance_pct", obj.flight.tolerance_pct))))
     if obj.grf_peak.weight:
-        from gaitpredict.model import skeleton
-        from gaitpredict.sim.realism import body_weight_n
-
         bw = body_weight_n(skeleton.load_model(skeleton.ModelConfig(), scenario.condition.body()))
         terms.append(O.Term("grf_peak", obj.grf_peak.weight, (("body_weight_n", bw), ("limit_bw", obj.grf_peak.limit_bw))))
     return O.ObjectiveConfig(terms=tuple(terms), cycles=scenario.cycles,
