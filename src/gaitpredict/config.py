@@ -237,6 +237,13 @@ def _set(obj, parts: list[str], value: str, path: str):
         items = list(current)
         items[int(parts[1])] = _set(items[int(parts[1])], parts[2:], value, path)
         return dataclasses.replace(obj, **{name: tuple(items)})
+    sections = typing.get_args(hints[name])
+    if isinstance(current, tuple) and sections and dataclasses.is_dataclass(sections[0]):  # a list of sections
+        if not current:
+            raise ConfigError(f"--set {path}: {name} has no entries; --set edits entries that exist "
+                              "(write a new one in the file)")
+        raise ConfigError(f"--set {path}: {name} is a list of sections; set a key of one entry, "
+                          f"e.g. {name}.0.<key>")
     if len(parts) > 1:
         if not dataclasses.is_dataclass(current):
             raise ConfigError(f"--set {path}: {name} is not a section")

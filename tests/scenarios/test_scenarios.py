@@ -253,3 +253,14 @@ def test_optional_terms_enter_the_objective_with_their_weights():
     # the body weight the GRF peak is scored against includes the added 2 kg
     assert dict(terms["grf_peak"].params)["body_weight_n"] == pytest.approx((62.0 + 2.0) * 9.81, rel=0.02)
     assert dict(terms["speed"].params)["target_m_s"] == 1.2
+
+
+@pytest.mark.parametrize("edit,match", [
+    ("condition.locks.0.angle_deg=5", r"locks has no entries; --set edits entries that exist"),
+    ("condition.stops.0=5", r"stops is a list of sections; set a key of one entry, e.g. stops.0.<key>"),
+    ("condition.stops.3.min_deg=1", r"stops has entries 0..0, found '3'"),
+    ("condition.stops.0.min_dg=1", r"did you mean 'min_deg'"),
+])
+def test_set_on_list_entries_says_what_it_can_edit(edit, match):
+    with pytest.raises(GaitError, match=match):
+        files.load("knee_brace", [edit])
