@@ -167,10 +167,19 @@ def test_set_names_the_assignment_and_the_field():
 def test_from_dict_validates_too():
     data = config_util.to_dict(PredictConfig())
     data["scenario"]["sim"]["max_speed"] = "fast"
-    with pytest.raises(ConfigError, match="SimConfig.max_speed: expected a number, found 'fast'"):
+    with pytest.raises(ConfigError, match="^scenario.sim.max_speed: expected a number, found 'fast'$"):
         config_util.from_dict(PredictConfig, data)
-    with pytest.raises(ConfigError, match="expected a mapping"):
+    data["scenario"]["sim"]["max_speed"] = 100.0
+    data["scenario"]["sim"]["max_sped"] = 3
+    with pytest.raises(ConfigError, match=r"^scenario.sim.max_sped: unknown key \(did you mean 'max_speed'\?\)"):
+        config_util.from_dict(PredictConfig, data)
+    with pytest.raises(ConfigError, match="^PredictConfig: expected a table of keys"):
         config_util.from_dict(PredictConfig, [1, 2])
+    # what to_dict wrote, from_dict reads back: every config, nested lists of sections and none included
+    from gaitpredict.scenarios.schema import compile_scenario
+
+    for cfg in (PredictConfig(), PPOConfig(), compile_scenario(_every_section_scenario()), _every_section_scenario()):
+        assert config_util.from_dict(type(cfg), config_util.to_dict(cfg)) == cfg
 
 
 def test_objective_term_parameters_are_checked():

@@ -160,7 +160,7 @@ def test_resume_with_an_invalid_config_is_one_line(run, capsys):
     (run / "config.json").write_text('{"seed": ')
     _error(["predict", "--resume", str(run)], capsys, "config.json: not valid JSON")
     (run / "config.json").write_text('{"seed": "one"}')
-    _error(["predict", "--resume", str(run)], capsys, "config.json: PredictConfig.seed: expected an integer, found 'one'")
+    _error(["predict", "--resume", str(run)], capsys, "config.json: seed: expected an integer, found 'one'")
 
 
 def test_resume_with_a_changed_problem_is_refused_and_writes_nothing(run, capsys):

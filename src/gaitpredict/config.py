@@ -17,6 +17,7 @@ import functools
 import json
 import math
 import numbers
+import re
 import types
 import typing
 from collections.abc import Callable
@@ -257,25 +258,56 @@ def to_dict(cfg) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg), default=list))
 
 
-def _build(typ, v):
-    if dataclasses.is_dataclass(typ) and isinstance(v, dict):
-        return from_dict(typ, v)
-    if typing.get_origin(typ) is tuple and isinstance(v, list | tuple):
-        args = typing.get_args(typ)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_build(args[0], x) for x in v)
-        return tuple(_build(a, x) for a, x in zip(args, v))
-    return v
+def _key(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
 
 
-def from_dict(cls, data: dict):
-    """Rebuild a (nested) config dataclass from ``to_dict`` output; unknown keys are errors, and
-    every field is validated."""
+def from_dict(cls, data, where: str = ""):
+    """Build a (nested) config dataclass from plain data (``to_dict`` output, a parsed TOML or JSON
+    file), every field validated; ``where`` is the key path of ``data`` in errors. Unknown keys
+    (with a did-you-mean) and missing required ones are errors; integers stand for floats, lists
+    for tuples. Each error is one line naming the key path, e.g. ``scenario.sim.max_speed: ...``."""
     if not isinstance(data, dict):
-        raise ConfigError(f"{cls.__name__}: expected a mapping of fields, found {data!r}")
+        raise ConfigError(f"{where or cls.__name__}: expected a table of keys, found {data!r}")
     hints = _hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ConfigError(f"{cls.__name__}: unknown field(s) {', '.join(sorted(unknown))}")
-    return cls(**{k: _build(hints[k], v) for k, v in data.items()})
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if k not in fields:
+            close = difflib.get_close_matches(str(k), fields, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{_key(where, k)}: unknown key{hint}; keys here: {', '.join(fields)}")
+    for name, f in fields.items():
+        if name not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{_key(where, name)}: missing (required)")
+    values = {k: _value(hints[k], v, _key(where, k)) for k, v in data.items()}
+    try:
+        return cls(**values)
+    except ConfigError as exc:  # "Class.field: ..." from the rules: name the key instead
+        msg = str(exc)
+        m = re.match(rf"{cls.__name__}\.(\w+): (.*)", msg)
+        if m:
+            raise ConfigError(f"{_key(where, m.group(1))}: {m.group(2)}") from None
+        root = where or cls.__name__
+        raise ConfigError(msg if msg.startswith(root) else f"{root}: {msg}") from None
+
+
+def _value(typ, v, key: str):
+    origin = typing.get_origin(typ)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(typ) if a is not type(None)]
+        if v is None:
+            return None
+        return _value(args[0], v, key) if len(args) == 1 else v
+    if dataclasses.is_dataclass(typ):
+        return from_dict(typ, v, key)
+    if origin is tuple:
+        args = typing.get_args(typ)
+        if not isinstance(v, list | tuple):
+            raise ConfigError(f"{key}: expected an array, found {v!r}")
+        inner = [args[0]] * len(v) if len(args) == 2 and args[1] is Ellipsis else list(args)
+        if len(inner) != len(v):
+            raise ConfigError(f"{key}: expected {len(inner)} values, found {v!r}")
+        return tuple(_value(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(zip(inner, v)))
+    if typ is float and isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    return v

@@ -1,9 +1,9 @@
 """Scenario files: TOML in, a validated ``Scenario`` out, and back.
 
-The reader walks the ``Scenario`` dataclasses: every table and key must be a field (an unknown key
-is an error with a did-you-mean), every value is converted by its annotation (TOML integers stand
-for floats, arrays for tuples, arrays of tables for lists of sections) and validated by the
-dataclass's rules. Every error is one line naming the file, the key and what was expected.
+The reader builds the ``Scenario`` dataclasses with ``config.from_dict``, the builder of every
+config: every table and key must be a field (an unknown key is an error with a did-you-mean),
+every value is converted by its annotation and validated by the dataclass's rules. Every error is
+one line naming the file, the key and what was expected.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import difflib
 import math
 import re
 import tomllib
-import types
 import typing
 from pathlib import Path
 
+from gaitpredict import config as config_util
 from gaitpredict.errors import ConfigError, GaitError
 from gaitpredict.scenarios.schema import Scenario, compile_scenario
 
@@ -58,7 +58,7 @@ def parse(text: str, where: str = "scenario") -> Scenario:
     except RecursionError:
         raise GaitError(f"{where}: not valid TOML (arrays or tables nested too deeply)") from None
     try:
-        return _build(Scenario, data, "")
+        return config_util.from_dict(Scenario, data)
     except ConfigError as exc:
         raise GaitError(f"{where}: {exc}") from None
 
@@ -93,60 +93,6 @@ def copy_text(spec: str, name: str) -> str:
     if not n:
         raise GaitError(f"{path}: no top-level name = \"...\" line to change")
     return new
-
-
-# -- reading ------------------------------------------------------------------------------------
-
-def _key(prefix: str, name: str) -> str:
-    return f"{prefix}.{name}" if prefix else name
-
-
-def _build(cls, data, prefix: str):
-    if not isinstance(data, dict):
-        raise ConfigError(f"{prefix or 'scenario'}: expected a table, found {data!r}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for k in data:
-        if k not in fields:
-            close = difflib.get_close_matches(k, fields, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(f"{_key(prefix, k)}: unknown key{hint}; keys here: {', '.join(fields)}")
-    for name, f in fields.items():
-        if name not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            raise ConfigError(f"{_key(prefix, name)}: missing (required)")
-    values = {k: _value(hints[k], v, _key(prefix, k)) for k, v in data.items()}
-    try:
-        return cls(**values)
-    except ConfigError as exc:
-        msg = str(exc)
-        # "Class.field: ..." from the rules: name the key instead
-        m = re.match(rf"{cls.__name__}\.(\w+): (.*)", msg)
-        if m:
-            raise ConfigError(f"{_key(prefix, m.group(1))}: {m.group(2)}") from None
-        where = prefix or "scenario"
-        raise ConfigError(msg if msg.startswith(where) else f"{where}: {msg}") from None
-
-
-def _value(typ, v, key: str):
-    origin = typing.get_origin(typ)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(typ) if a is not type(None)]  # no value: the key left out
-        return _value(args[0], v, key) if len(args) == 1 else v
-    if dataclasses.is_dataclass(typ):
-        return _build(typ, v, key)
-    if origin is tuple:
-        args = typing.get_args(typ)
-        if not isinstance(v, list):
-            raise ConfigError(f"{key}: expected an array, found {v!r}")
-        inner = [args[0]] * len(v) if len(args) == 2 and args[1] is Ellipsis else list(args)
-        if len(inner) != len(v):
-            raise ConfigError(f"{key}: expected {len(inner)} values, found {v!r}")
-        return tuple(_value(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(zip(inner, v)))
-    if typ is float and isinstance(v, int) and not isinstance(v, bool):
-        return float(v)
-    if typ is float and isinstance(v, float) and not math.isfinite(v):
-        raise ConfigError(f"{key}: expected a finite number, found {v!r}")
-    return v
 
 
 # -- writing ------------------------------------------------------------------------------------
@@ -201,7 +147,7 @@ def _table(obj, prefix: str, lines: list[str]) -> None:
         else:
             lines.append(f"{f.name} = {_scalar(v)}")
     for name, v in later:
-        key = _key(prefix, name)
+        key = f"{prefix}.{name}" if prefix else name
         if _is_section(v):
             lines += ["", f"[{key}]"]
             _table(v, key, lines)

@@ -282,7 +282,4 @@ def compile_scenario(scenario: Scenario) -> PredictConfig:
     scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=SimConfig(condition=scenario.condition),
                           objective=objective_config(scenario), reference=scenario.reference, policy=scenario.policy,
                           space=space, start=s.start, start_phase=scenario.start_phase)
-    try:
-        return PredictConfig(scenario=scen, **{k: getattr(s, k) for k in SEARCH_FIELDS})
-    except ConfigError as exc:
-        raise ConfigError(str(exc).replace("PredictConfig.", "search.")) from None
+    return PredictConfig(scenario=scen, **{k: getattr(s, k) for k in SEARCH_FIELDS})  # Search checked them
