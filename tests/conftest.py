@@ -43,3 +43,18 @@ def write_zero_policy(path) -> str:
     NumpyPolicy(np.zeros(n), np.ones(n), (np.zeros((n, 4)), np.zeros((4, 23))), (np.zeros(4), np.zeros(23)),
                 {"note": "open loop"}).save(path)
     return str(path)
+
+
+def assert_same_fields(back, orig) -> None:
+    """Every dataclass field of ``back`` equals ``orig``'s, with its type (arrays: shape, dtype, bits)."""
+    import dataclasses
+
+    import numpy as np
+
+    for f in dataclasses.fields(orig):
+        a, b = getattr(orig, f.name), getattr(back, f.name)
+        if isinstance(a, np.ndarray):
+            assert b.shape == a.shape and b.dtype == a.dtype, f.name
+            np.testing.assert_array_equal(b, a, err_msg=f.name)
+        else:
+            assert type(b) is type(a) and b == a, f.name

@@ -6,6 +6,7 @@ from gaitpredict.curves import fit, nurbs
 from gaitpredict.curves.curveset import CurveSet, default_library, select
 from gaitpredict.curves.modification import preset, stiff_knee
 from gaitpredict.errors import ConfigError, GaitError
+from tests.conftest import assert_same_fields
 
 
 def test_placement_beats_least_squares_and_is_deterministic(falisse_cycles):
@@ -45,15 +46,7 @@ def test_fast_targets_match_exact(library):
 
 
 def _assert_same_curveset(back: CurveSet, orig: CurveSet) -> None:
-    import dataclasses
-
-    for f in dataclasses.fields(CurveSet):  # every field, with its type
-        a, b = getattr(orig, f.name), getattr(back, f.name)
-        if isinstance(a, np.ndarray):
-            assert b.shape == a.shape and b.dtype == a.dtype, f.name
-            np.testing.assert_array_equal(b, a, err_msg=f.name)
-        else:
-            assert type(b) is type(a) and b == a, f.name
+    assert_same_fields(back, orig)  # every field, with its type
     ph = np.random.default_rng(3).uniform(-1, 3, 300)
     for got, want in zip(back.evaluate(ph), orig.evaluate(ph)):  # positions and velocities, exact path
         np.testing.assert_array_equal(got, want)

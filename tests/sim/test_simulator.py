@@ -8,6 +8,7 @@ from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.events import GaitEvents
 from gaitpredict.sim.rollout import Rollout
 from gaitpredict.sim.simulator import Simulator
+from tests.conftest import assert_same_fields
 
 
 @pytest.fixture(scope="module")
@@ -209,19 +210,12 @@ def test_quiet_intervals_agree_with_the_first_pass():
 
 @pytest.mark.parametrize("start_phase", [0.0, 0.3])
 def test_rollout_roundtrip_and_cycles(tmp_path, sim, library, start_phase):
-    import dataclasses
 
     r = sim.run(library[0], cycles=2, policy=shipped_policy(), start_phase=start_phase)
     assert r.success and r.cycles_completed == 2
     r.save(tmp_path / "r.npz")
     back = Rollout.load(tmp_path / "r.npz")
-    for f in dataclasses.fields(Rollout):  # every field, with its type
-        a, b = getattr(r, f.name), getattr(back, f.name)
-        if isinstance(a, np.ndarray):
-            assert b.shape == a.shape and b.dtype == a.dtype, f.name
-            np.testing.assert_array_equal(b, a, err_msg=f.name)
-        else:
-            assert type(b) is type(a) and b == a, f.name
+    assert_same_fields(back, r)  # every field, with its type
     assert back.cycle_bounds() == r.cycle_bounds()
     assert back.summary() == r.summary()
 
