@@ -1,0 +1,193 @@
+"""Prediction: predict a scenario, re-simulate it from jittered phases, report it; the scenario files."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from gaitpredict.cli.common import add_executor_args, count, executor, load_cycles, number, print_table
+from gaitpredict.errors import GaitError
+
+
+def _resume_key(item: str) -> str:
+    return item.split("=", 1)[0].strip().removeprefix("search.")
+
+
+def cmd_predict(args) -> int:
+    from gaitpredict import config as config_util
+    from gaitpredict.predict import run as R
+    from gaitpredict.rundir import check_writable, write_text
+    from gaitpredict.scenarios import files as S
+    from gaitpredict.scenarios.schema import compile_scenario
+
+    scenario_files = {}
+    if args.resume:
+        run_dir = Path(args.resume)
+        if args.scenario:
+            raise GaitError("--resume continues the run's own scenario; --scenario starts a new run")
+        # --set on resume extends the stopping rules (e.g. --set search.max_minutes=30), recorded in config.json
+        for item in args.set:
+            if _resume_key(item) not in R.RESUMABLE:
+                raise GaitError(f"--resume with --set {item}: only {', '.join(R.RESUMABLE)} (of [search]) can change "
+                                "in a running search; start a new run for anything else")
+        cfg = config_util.override(R.load_config(run_dir), [item.strip().removeprefix("search.") for item in args.set])
+        R.check_problem(run_dir, cfg)
+    else:
+        edits = ([f"search.{k}={v}" for k, v in R.FULL.items()] if args.full else []) + list(args.set)
+        scenario, text = S.load(args.scenario or S.DEFAULT, edits)
+        cfg = compile_scenario(scenario)
+        scenario_files = {"scenario.toml": text, "scenario_resolved.toml": S.dump(scenario)}
+        run_dir = Path(args.run_dir or time.strftime(f"runs/{scenario.name}-%Y%m%d-%H%M%S"))
+        if any((run_dir / f).exists() for f in ("state.npz", "state.pkl", "config.json")):
+            raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir}")
+    args.executor = args.executor or cfg.executor
+    args.workers = cfg.workers if args.workers is None else args.workers
+    args.address = cfg.ray_address if args.address is None else args.address
+    from gaitpredict.predict.evaluate import load_policy, load_reference
+
+    load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
+    load_policy(cfg.scenario.policy)
+    run = R.PredictionRun(cfg, run_dir)
+    check_writable(run_dir)
+    for name, text in scenario_files.items():
+        write_text(run_dir / name, text)
+    if args.resume:
+        run.load_state()  # a bad or foreign state fails here, before anything is written
+        if args.set:
+            from gaitpredict.rundir import write_json
+
+            write_json(run_dir / "config.json", config_util.to_dict(cfg))
+    print(f"scenario {cfg.scenario.name}: {cfg.scenario.title}")
+    print(f"run directory: {run_dir}  ({run.space.size} parameters, executor {args.executor})")
+    ex = executor(args)
+    try:
+        st = run.search(ex, resume=bool(args.resume))
+        pred = run.finish(st)
+        if not args.no_robustness:
+            from gaitpredict.predict.robustness import robustness
+
+            print(_robustness_line(robustness(run_dir, ex, n=args.robustness_n, jitter=cfg.robust_jitter)))
+    finally:
+        ex.close()
+    print(f"best objective {pred['objective']:.4f} (re-simulated: {pred['objective_reevaluated']:.4f}); "
+          f"cycles walked {pred['cycles_completed']} of {pred['cycles_target']}")
+    for c in pred["constraints"]:
+        if c["mean_scored"] is None:
+            print(f"  {c['description']}: not scored (no cycle completed)")
+        else:
+            print(f"  {c['description']}: {c['mean_scored']:.2f} (mean of the last {pred['scored_cycles']} cycles): "
+                  f"{'met' if c['violation'] == 0 else 'NOT met'}")
+    if not args.no_report:
+        from gaitpredict.report.html import write_report
+
+        print(f"report: {write_report(run_dir)}")
+    print(f"results: {run_dir}")
+    return 0
+
+
+def _robustness_line(rb: dict) -> str:
+    return (f"robustness: {rb['walked']}/{rb['n']} walked {rb['cycles']} cycles; every constraint "
+            f"({'; '.join(rb['constraints']) or 'none'}) held in {rb['constraints_held']} of them")
+
+
+def cmd_robustness(args) -> int:
+    from gaitpredict.predict.robustness import robustness
+    from gaitpredict.predict.run import load_config
+    from gaitpredict.rundir import check_writable
+
+    cfg = load_config(Path(args.run))  # a bad run fails before any simulation
+    args.workers = cfg.workers if args.workers is None else args.workers
+    args.address = cfg.ray_address if args.address is None else args.address
+    check_writable(Path(args.run))
+    ex = executor(args)
+    try:
+        rb = robustness(Path(args.run), ex, n=args.n, jitter=args.jitter, seed=args.seed)
+    finally:
+        ex.close()
+    print(_robustness_line(rb))
+    return 0
+
+
+def cmd_scenarios_list(args) -> int:
+    from gaitpredict.scenarios import files as S
+
+    print_table([{"name": n, "title": S.load(n)[0].title} for n in S.builtin_names()])
+    return 0
+
+
+def cmd_scenarios_show(args) -> int:
+    from gaitpredict.scenarios import files as S
+
+    print(S.dump(S.load(args.scenario, args.set)[0]), end="")
+    return 0
+
+
+def cmd_scenarios_new(args) -> int:
+    from gaitpredict.rundir import write_text
+    from gaitpredict.scenarios import files as S
+    from gaitpredict.scenarios.schema import NAME
+
+    if not NAME.ok(args.name):
+        raise GaitError(f"scenario name {args.name!r}: expected {NAME.expected}")
+    out = Path(args.out or f"{args.name}.toml")
+    if out.suffix != ".toml":
+        raise GaitError(f"{out}: a scenario file's name ends in .toml")
+    if out.exists():
+        raise GaitError(f"{out}: already exists; nothing was written")
+    write_text(out, S.copy_text(args.source, args.name))
+    print(f"{out}: a copy of {args.source} to edit (every key documented in docs/scenarios.md); run it with "
+          f"gaitpredict predict --scenario {out}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from gaitpredict.predict.compensation import gait_cycle_samples
+    from gaitpredict.report.html import write_report
+
+    c1 = [gait_cycle_samples(c) for f in args.c1 for c in load_cycles(f)]
+    print(write_report(Path(args.run), video=not args.no_video, c1_cycles=c1))
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("predict", help="predict the gait of a scenario (CMA-ES over the reference curves)")
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
+                   help="a built-in scenario (gaitpredict scenarios list) or a scenario file; default knee_brace")
+    p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
+    p.add_argument("--resume", default=None, metavar="RUN")
+    p.add_argument("--run-dir", default=None)
+    p.add_argument("--robustness-n", type=count(1), default=100)
+    p.add_argument("--no-robustness", action="store_true")
+    p.add_argument("--no-report", action="store_true")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="edit the scenario, e.g. --set search.max_minutes=5 --set condition.stops.0.min_deg=-25")
+    add_executor_args(p)
+    p.set_defaults(func=cmd_predict)
+
+    r = sub.add_parser("robustness", help="re-simulate a prediction from jittered start phases")
+    r.add_argument("run")
+    r.add_argument("--n", type=count(1), default=100)
+    r.add_argument("--jitter", type=number(0.0, 0.5), default=0.02, help="fraction of a cycle, in [0, 0.5]")
+    r.add_argument("--seed", type=count(0), default=1)
+    add_executor_args(r)
+    r.set_defaults(func=cmd_robustness, executor="pool")
+
+    rp = sub.add_parser("report", help="HTML report of a prediction run")
+    rp.add_argument("run")
+    rp.add_argument("--no-video", action="store_true")
+    rp.add_argument("--c1", nargs="*", default=[], metavar="FILE",
+                    help="measured trials of the braced condition (.mot/.sto/.csv), drawn in blue")
+    rp.set_defaults(func=cmd_report)
+
+    sc = sub.add_parser("scenarios", help="prediction scenarios: list, show, copy to edit").add_subparsers(
+        dest="scenarios_cmd", required=True)
+    sc.add_parser("list", help="the built-in scenarios").set_defaults(func=cmd_scenarios_list)
+    ss = sc.add_parser("show", help="a scenario with every default filled in (TOML)")
+    ss.add_argument("scenario", metavar="NAME|FILE.toml")
+    ss.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="edit it first")
+    ss.set_defaults(func=cmd_scenarios_show)
+    sn = sc.add_parser("new", help="write a copy of a scenario to edit")
+    sn.add_argument("name")
+    sn.add_argument("--from", dest="source", default="knee_brace", metavar="NAME|FILE.toml")
+    sn.add_argument("--out", default=None, metavar="FILE.toml", help="default: NAME.toml here")
+    sn.set_defaults(func=cmd_scenarios_new)
