@@ -67,7 +67,7 @@ def environments_alone(init_from: str, iterations: int = 500) -> dict:
             trainer.load_networks(SHIPPED)
     actor, mean, inv_std = _numpy_layers(trainer.actor), trainer.norm.mean, 1.0 / trainer.norm.std
     envs = make_envs("imitation", cfg.clips, cfg.env, 16)
-    physics = envs[0].sim._physics
+    physics = envs[0].sim.physics
     obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(envs)])
     rng, std = np.random.default_rng(0), float(np.exp(cfg.log_std_init))
     bare_sim, curves = Simulator(), default_library()[0]

@@ -41,7 +41,7 @@ def walk(library):
     sim, policy, seen = Simulator(), shipped_policy(), []
 
     def recording(obs):
-        ref_q, phase, ref_pelvis = sim._observation_inputs()
+        ref_q, phase, ref_pelvis = sim.observation_inputs()
         seen.append((sim._qpos.copy(), sim._qvel.copy(), sim._pelvis_xmat.copy(), ref_q.copy(), phase,
                      ref_pelvis.copy(), obs.copy()))
         return policy(obs)
@@ -203,18 +203,20 @@ from gaitpredict import kernels
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.policy.mlp import shipped_policy
 from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.group import SimulatorGroup
 from gaitpredict.sim.simulator import Simulator
 
 print("compiled" if kernels.compiled else "numpy")
 library, policy = default_library(), shipped_policy()
 Simulator().run(library[0], cycles=4, policy=policy).save("walk.npz")
-sims = Simulator.group(SimConfig(), 2)  # a group: all rows observed and first-passed in one call each
+group = SimulatorGroup(SimConfig(), 2)
+sims = group.members  # a group: all rows observed and first-passed in one call each
 for sim, cs in zip(sims, library[:2]):
     sim.start(cs, max_seconds=1.5)
 obs = np.empty((2, sims[0].obs_size))
 while not any(s.exhausted or s.failure for s in sims):
-    Simulator.observe_group(sims, obs)
-    Simulator.advance_group(sims, 0.5 * np.clip([policy(o) for o in obs], -1, 1))
+    group.observe(obs)
+    group.advance(0.5 * np.clip([policy(o) for o in obs], -1, 1))
 for i, sim in enumerate(sims):
     sim.rollout().save(f"group{i}.npz")
 """

@@ -9,6 +9,7 @@ import pytest
 from gaitpredict.policy.collect import make_envs
 from gaitpredict.policy.env import EnvConfig, ImitationEnv, step_envs
 from gaitpredict.policy.mlp import shipped_policy
+from gaitpredict.sim.group import SimulatorGroup
 from gaitpredict.sim.simulator import Simulator
 
 
@@ -40,6 +41,10 @@ def test_group_steps_like_separate_environments(library):
 
 
 def test_group_needs_slot_order():
-    sims = Simulator.group(Simulator().cfg, 2)
-    with pytest.raises(ValueError, match="slot order"):
-        Simulator.advance_group(sims[::-1], np.zeros((2, 23)))
+    group = SimulatorGroup(Simulator().cfg, 2)
+    with pytest.raises(ValueError, match="row order"):
+        group.advance(np.zeros((2, 23)), group.members[::-1])
+    with pytest.raises(ValueError, match="row order"):  # a member of another group
+        group.advance(np.zeros((1, 23)), SimulatorGroup(Simulator().cfg, 2).members[1:])
+    with pytest.raises(ValueError, match="row order"):  # lone simulators are no group
+        SimulatorGroup.of([Simulator(), Simulator()])

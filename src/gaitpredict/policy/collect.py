@@ -30,10 +30,10 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
         return [ToyTrackingEnv() for _ in range(n_env)]
     from gaitpredict.curves.curveset import default_library, select
     from gaitpredict.policy.env import ImitationEnv
-    from gaitpredict.sim.simulator import Simulator
+    from gaitpredict.sim.group import SimulatorGroup
 
     curves = select(default_library(), clips)
-    return [ImitationEnv(curves, cfg, sim) for sim in Simulator.group(cfg.sim, n_env)]
+    return [ImitationEnv(curves, cfg, sim) for sim in SimulatorGroup(cfg.sim, n_env).members]
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

@@ -32,6 +32,7 @@ from gaitpredict.policy import reward as R
 from gaitpredict.sim import realism
 from gaitpredict.sim.condition import STOP_STIFFNESS_S, Condition
 from gaitpredict.sim.config import SimConfig
+from gaitpredict.sim.group import SimulatorGroup
 from gaitpredict.sim.simulator import Simulator
 
 
@@ -172,8 +173,9 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     first = envs[0]
     corrections = first.cfg.sim.max_correction_rad * np.clip(actions, -1.0, 1.0)
     sims = [e.sim for e in envs]
-    failures = Simulator.advance_group(sims, corrections)
-    qpos, qvel, xpos, xmat, com, torque = Simulator.group_state(sims)
+    group = SimulatorGroup.of(sims)
+    failures = group.advance(corrections, sims)
+    qpos, qvel, xpos, xmat, com, torque = group.state(sims)
     f = R.features(qpos, qvel, xpos, xmat, com, first.ee_ids)
     phases = np.array([s.phase for s in sims])
     ref = R.Features.from_rows(R.reference_rows([e.reference for e in envs], phases))
@@ -189,7 +191,7 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     terminated = np.array([fl in _TERMINAL for fl in failures])
     truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
     reward = np.where(terminated, 0.0, t["total"])
-    obs = Simulator.observe_group(sims, np.empty((len(envs), first.sim.obs_size)))
+    obs = group.observe(np.empty((len(envs), first.sim.obs_size)), sims)
     return obs, reward, terminated, truncated, t, failures
 
 

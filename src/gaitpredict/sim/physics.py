@@ -108,7 +108,7 @@ class BatchPhysics(Physics):
         ``Simulator.observe`` gives them one by one, in one kernel call."""
         ref_q, phase, ref_pelvis = self._obs_inputs
         for j, sim in enumerate(sims):
-            ref_q[j], phase[j], ref_pelvis[j] = sim._observation_inputs()
+            ref_q[j], phase[j], ref_pelvis[j] = sim.observation_inputs()
         kernels.observation_rows(self.batch.state, self.qpos_adr, self.qvel_adr, self.xmat, ref_q, phase, ref_pelvis, out)
 
     def load(self, i: int, data: mujoco.MjData) -> None:

@@ -28,7 +28,7 @@ from gaitpredict.sim.condition import Condition
 from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.events import GaitEvents
 from gaitpredict.sim.layout import SENS_FORCE, SENS_VERTICAL
-from gaitpredict.sim.physics import CONDITION_FIELDS, FULLPHYSICS, BatchPhysics, OwnData, Physics
+from gaitpredict.sim.physics import CONDITION_FIELDS, FULLPHYSICS, OwnData, Physics
 from gaitpredict.sim.rollout import Rollout
 
 
@@ -39,22 +39,25 @@ class Simulator:
     [-1, 1], scaled by ``max_correction_rad``.
     """
 
-    def __init__(self, cfg: SimConfig = SimConfig(), _slot: tuple[Physics, int] | None = None):
+    def __init__(self, cfg: SimConfig = SimConfig(), *, physics: Physics | None = None, row: int = 0):
         self.cfg = cfg
-        # its own model (the condition edits it) and data: alone, they are the physics; in a group,
-        # the reset's workspace, the group's batch stepping one shared model with this one's limits
+        # its own model (the condition edits it) and data: alone, they are the physics; in a group
+        # (``physics``, ``row``: made by ``SimulatorGroup``), the reset's workspace, the group's batch
+        # stepping one shared model with this one's limits in its row
         self.model = skeleton.load_model(cfg.model, cfg.condition.body())
         self.data = mujoco.MjData(self.model)
-        self._physics, self._slot = (OwnData(self.model, self.data), 0) if _slot is None else _slot
+        self.physics, self.row = (OwnData(self.model, self.data), 0) if physics is None else (physics, row)
+        #: The ``SimulatorGroup`` this simulator belongs to (None: alone).
+        self.group = None
         self.dt = self.model.opt.timestep
         self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
         self.nstate = mujoco.mj_stateSize(self.model, FULLPHYSICS)
         self._block = np.empty((1, cfg.control_substeps, self.model.nu))  # one interval's controls
-        self._ids = np.array([self._slot], np.int32)
+        self._ids = np.array([self.row], np.int32)
         # Views of this simulation's row of the batch, read every control interval (a property
         # access costs more than the arithmetic): pose and velocities (its state), and what MuJoCo
         # computed in the last physics step: pelvis orientation, servo torques.
-        p, i = self._physics, self._slot
+        p, i = self.physics, self.row
         self._qpos, self._qvel, self._pelvis_xmat, self._servo_torque = p.qpos[i], p.qvel[i], p.xmat[i, 1], p.force[i]
         # columns of each foot's torque (3) then centre of pressure (3)
         self._sens_point = np.array([[self.model.sensor(f"grf_point_{f}").adr[0] + k for k in range(3)] for f in "rl"])
@@ -66,12 +69,6 @@ class Simulator:
         #: The reference state starts this much higher (m): a raised sole must not start in the floor.
         self._start_lift = max(cfg.condition.sole.metres)
         self._apply_condition()
-
-    @staticmethod
-    def group(cfg: SimConfig, n: int) -> list[Simulator]:
-        """``n`` simulators whose control intervals can run in one MuJoCo call (``advance_group``)."""
-        physics = BatchPhysics(skeleton.load_model(cfg.model, cfg.condition.body()), n)
-        return [Simulator(cfg, (physics, i)) for i in range(n)]
 
     def set_condition(self, condition: Condition) -> None:
         """Apply ``condition`` (joint stops, torque limits, mass factors) from the next run on, on
@@ -94,7 +91,7 @@ class Simulator:
             b = m.body(body).id
             m.body_mass[b] = self._base["body_mass"][b] * scale
             m.body_inertia[b] = self._base["body_inertia"][b] * scale
-        p, i = self._physics, self._slot
+        p, i = self.physics, self.row
         for k in CONDITION_FIELDS:
             getattr(p, k)[i] = getattr(m, k)
 
@@ -136,7 +133,7 @@ class Simulator:
         self._targets_ready = 0
         self._extend_targets(1)
         self._reference_state(curves, start_phase)
-        self._physics.load(self._slot, self.data)  # computes what the first observation reads
+        self.physics.load(self.row, self.data)  # computes what the first observation reads
         self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
         self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
@@ -186,10 +183,10 @@ class Simulator:
 
     def observe(self, out: np.ndarray | None = None) -> np.ndarray:
         """The observation now (``observation`` with this run's targets and phase)."""
-        ref_q, phase, ref_pelvis = self._observation_inputs()
+        ref_q, phase, ref_pelvis = self.observation_inputs()
         return self.observation(ref_q, phase, out, ref_pelvis)
 
-    def _observation_inputs(self) -> tuple[np.ndarray, float, np.ndarray]:
+    def observation_inputs(self) -> tuple[np.ndarray, float, np.ndarray]:
         """What the observation now compares the state with: the target, the phase in [0, 1) and
         the reference pelvis (up-axis, height)."""
         i = self.steps
@@ -200,75 +197,7 @@ class Simulator:
     def advance(self, correction: np.ndarray) -> str:
         """Run one control interval with a joint-target ``correction`` (23,) in rad and its gait
         events; returns the failure cause ("" while walking)."""
-        return self._events_after(self._step(correction))
-
-    @staticmethod
-    def advance_group(sims: list[Simulator], corrections: np.ndarray) -> list[str]:
-        """``advance`` for simulators of one ``group``, in slot order, with their physics in one
-        MuJoCo call; ``corrections`` (n x 23)."""
-        physics, slots = Simulator._group_slots(sims)
-        sub = sims[0].cfg.control_substeps
-        control, state, sens = physics.buffers(len(sims), sub)
-        ok = [s._controls(c, u) for s, c, u in zip(sims, corrections, control)]
-        run, failed = [j for j, good in enumerate(ok) if good], 0
-        if len(run) == len(sims):
-            failed = physics.rollout(np.array(slots, np.int32) if len(sims) < physics.n else None, control, state, sens)
-        elif run:
-            control, state, sens = control[run], state[run], sens[run]
-            failed = physics.rollout(np.array([slots[j] for j in run], np.int32), control, state, sens)
-        stepped = [False] * len(sims)
-        quiet = Simulator._quiet_intervals([sims[j] for j in run], state, sens) if run else []
-        quiet = dict(zip(run, quiet))
-        for r, j in enumerate(run):
-            sim = sims[j]
-            if failed and physics.failed(sim._slot):
-                continue
-            k = sim.steps // sub
-            sim._state_blocks[k, 0] = state[r]
-            sim._sens_blocks[k, 0] = sens[r]
-            sim._stepped(k)
-            stepped[j] = True
-        return [sim._quiet_interval() if done and quiet[j] else sim._events_after(done)
-                for j, (sim, done) in enumerate(zip(sims, stepped))]
-
-    @staticmethod
-    def _group_slots(sims: list[Simulator]) -> tuple[Physics, list[int]]:
-        """The group's physics and the simulators' rows in it; a ValueError unless they are of one
-        group, in slot order."""
-        physics, slots = sims[0]._physics, [s._slot for s in sims]
-        if any(b <= a for a, b in zip(slots, slots[1:])) or any(s._physics is not physics for s in sims):
-            raise ValueError("a group call needs simulators of one group, in slot order")
-        return physics, slots
-
-    @staticmethod
-    def _quiet_intervals(sims: list[Simulator], state: np.ndarray, sens: np.ndarray) -> list[bool]:
-        """Which of ``sims`` stepped an interval (``state``, ``sens``: n x sub x ...) in which the
-        gait events' first pass finds nothing to look at, all in one kernel call."""
-        first, cfg, m = sims[0], sims[0].cfg, sims[0].model
-        times = np.array([s.steps * s.dt for s in sims])  # before the interval
-        feet = np.array([(s.tracker.in_contact["r"], s.tracker.in_contact["l"]) for s in sims], np.uint8)
-        return kernels.quiet_intervals(sens, state, cfg.control_substeps, m.nq, m.nv, times, feet, first.dt,
-                                       cfg.contact_threshold_n, cfg.max_speed, cfg.min_pelvis_height_m)
-
-    @staticmethod
-    def group_state(sims: list[Simulator]) -> tuple[np.ndarray, ...]:
-        """(qpos, qvel, xpos, xmat, subtree_com, actuator_force), (n x ...) each, of simulators of
-        one group: the state now, and what MuJoCo computed in the last physics step (as in an
-        MjData after mj_step: kinematics one 2 ms step older than the state, servo torques)."""
-        p, rows = Simulator._group_slots(sims)
-        sel = slice(None) if rows == list(range(p.n)) else rows
-        return p.qpos[sel], p.qvel[sel], p.xpos[sel], p.xmat[sel], p.com[sel], p.force[sel]
-
-    @staticmethod
-    def observe_group(sims: list[Simulator], out: np.ndarray) -> np.ndarray:
-        """``observe`` of simulators of one group, in slot order, into ``out`` (n x obs_size)."""
-        p, rows = Simulator._group_slots(sims)
-        if isinstance(p, BatchPhysics) and rows == list(range(p.n)):
-            p.observe_all(sims, out)
-        else:
-            for sim, o in zip(sims, out):
-                sim.observe(o)
-        return out
+        return self.events_after(self._step(correction))
 
     def interval_grf_n(self, out: np.ndarray) -> np.ndarray:
         """Vertical ground force (N) of both feet (right, left) at every physics step of the last
@@ -280,7 +209,7 @@ class Simulator:
             np.negative(self.sens_log[a:self.steps, SENS_VERTICAL], out=out)
         return out
 
-    def _quiet_interval(self) -> str:
+    def quiet_interval(self) -> str:
         """The events after an interval whose first pass found nothing (``quiet_intervals``): only
         a stall can end the run there."""
         sub, tr = self.cfg.control_substeps, self.tracker
@@ -289,9 +218,9 @@ class Simulator:
                                                            strikes[-1] if strikes else 0.0) is None:
             self._scanned = self.steps
             return self.failure
-        return self._events_after(True)
+        return self.events_after(True)
 
-    def _events_after(self, stepped: bool) -> str:
+    def events_after(self, stepped: bool) -> str:
         if stepped:
             self._scan(cycles=None, stop_on_failure=True)
         elif not self.failure:
@@ -301,16 +230,16 @@ class Simulator:
     def _step(self, correction: np.ndarray) -> bool:
         """Physics of one control interval (no events); False (nothing stepped) when the correction
         is not finite or MuJoCo raised an error."""
-        if not self._controls(correction, self._block[0]):
+        if not self.controls(correction, self._block[0]):
             return False
         k = self.steps // self.cfg.control_substeps
         # the rollout logs straight into this run's arrays
-        if self._physics.rollout(self._ids, self._block, self._state_blocks[k], self._sens_blocks[k]):
+        if self.physics.rollout(self._ids, self._block, self._state_blocks[k], self._sens_blocks[k]):
             return False
         self._stepped(k)
         return True
 
-    def _controls(self, correction: np.ndarray, out: np.ndarray) -> bool:
+    def controls(self, correction: np.ndarray, out: np.ndarray) -> bool:
         """The next interval's servo targets, reference + ``correction``, into ``out`` (sub x nu);
         False when the correction is not finite."""
         i0, sub = self.steps, self.cfg.control_substeps
@@ -325,6 +254,13 @@ class Simulator:
         """Interval ``k`` was stepped and logged."""
         self.steps += self.cfg.control_substeps
         self.torque_log[k] = self._servo_torque
+
+    def log_interval(self, state: np.ndarray, sensordata: np.ndarray) -> None:
+        """The group stepped this simulator's next interval: its state and sensors (sub x ...)."""
+        k = self.steps // self.cfg.control_substeps
+        self._state_blocks[k, 0] = state
+        self._sens_blocks[k, 0] = sensordata
+        self._stepped(k)
 
     def _scan(self, *, cycles: int | None, stop_on_failure: bool) -> bool:
         """Gait events of the intervals stepped since the last scan. Records the first failure;
