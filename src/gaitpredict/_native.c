@@ -14,15 +14,23 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <string.h>
 
 #define NJ 23 /* actuated joints */
-#define OBS 85 /* observation size */
-/* sensor columns (gaitpredict.sim.simulator): vertical ground force per foot, then the fall
- * sensors, the last of them the leg-collision sensor */
-#define SENS_R_VERTICAL 2
-#define SENS_L_VERTICAL 6
-#define SENS_FALL_START 8
-#define SENS_LEGS 14
+
+/* The layout (gaitpredict.sim.layout.KERNEL_LAYOUT, in this order), set by configure() when
+ * gaitpredict.kernels imports this module: the start of every observation part, the observation's
+ * size, the joints' starts in qpos and qvel, the sensor columns of the vertical ground force per
+ * foot, the first fall sensor and the leg-collision sensor. */
+enum {
+    O_ANGLES, O_SPEEDS, O_TARGET_ERROR, O_HEIGHT, O_UP, O_VELOCITY, O_ANGULAR, O_PHASE, O_UP_ERROR, O_HEIGHT_ERROR,
+    OBS_SIZE, QPOS_JOINTS, QVEL_JOINTS, SENS_R_VERTICAL, SENS_L_VERTICAL, SENS_FALL_START, SENS_LEGS, LAYOUT_N
+};
+/* Each observation part's width: the computation fixes them; configure() places the parts. */
+static const Py_ssize_t PART_WIDTH[OBS_SIZE] = {NJ, NJ, NJ, 1, 3, 3, 3, 2, 3, 1};
+static Py_ssize_t L[LAYOUT_N];
+static int configured = 0;
+#define OBS L[OBS_SIZE]
 
 /* Loops built twice, for AVX2 and plain x86-64, the better picked at load time (GCC on x86-64
  * Linux); one plain build elsewhere, or with -DGAITPREDICT_PLAIN (tests/test_kernels.py compares
@@ -70,12 +78,15 @@ static void release(buf_t *bufs, int n) {
 /* The observation of one state (Simulator.observation has the layout); refp: NULL for none. */
 static void observe_one(const double *qpos, const double *qvel, const double *R, const double *ref, double phase,
                         const double *refp, double *o) {
+    const double *qj = qpos + L[QPOS_JOINTS], *vj = qvel + L[QVEL_JOINTS];
+    double *angles = o + L[O_ANGLES], *speeds = o + L[O_SPEEDS], *error = o + L[O_TARGET_ERROR];
     for (int j = 0; j < NJ; j++) {
-        o[j] = qpos[7 + j];
-        o[NJ + j] = qvel[6 + j] * 0.1;
-        o[2 * NJ + j] = ref[j] - qpos[7 + j];
+        angles[j] = qj[j];
+        speeds[j] = vj[j] * 0.1;
+        error[j] = ref[j] - qj[j];
     }
-    o[69] = qpos[1];
+    double *height = o + L[O_HEIGHT], *up_h = o + L[O_UP], *vel = o + L[O_VELOCITY], *ang = o + L[O_ANGULAR];
+    height[0] = qpos[1];
     /* heading yaw from the pelvis forward axis (first column of the quaternion's rotation) */
     const double *q = qpos + 3;
     double fwd_x = q[0] * q[0] + q[1] * q[1] - q[2] * q[2] - q[3] * q[3];
@@ -83,32 +94,35 @@ static void observe_one(const double *qpos, const double *qvel, const double *R,
     double yaw = atan2(-fwd_z, fwd_x), c = cos(yaw), s = sin(yaw);
     /* world -> heading frame: rotation by -yaw about y */
     double up[3] = {R[1], R[4], R[7]};
-    o[70] = c * up[0] - s * up[2];
-    o[71] = up[1];
-    o[72] = s * up[0] + c * up[2];
-    o[73] = c * qvel[0] - s * qvel[2];
-    o[74] = qvel[1];
-    o[75] = s * qvel[0] + c * qvel[2];
+    up_h[0] = c * up[0] - s * up[2];
+    up_h[1] = up[1];
+    up_h[2] = s * up[0] + c * up[2];
+    vel[0] = c * qvel[0] - s * qvel[2];
+    vel[1] = qvel[1];
+    vel[2] = s * qvel[0] + c * qvel[2];
     for (int i = 0; i < 3; i++) /* angular velocity in the world frame (free joint qvel is local) */
-        o[76 + i] = 0.2 * (R[3 * i] * qvel[3] + R[3 * i + 1] * qvel[4] + R[3 * i + 2] * qvel[5]);
-    o[79] = sin(2.0 * M_PI * phase);
-    o[80] = cos(2.0 * M_PI * phase);
-    if (refp) {
-        for (int i = 0; i < 3; i++) o[81 + i] = refp[i] - o[70 + i];
-        o[84] = refp[3] - o[69];
-    } else {
-        for (int i = 81; i < OBS; i++) o[i] = 0.0;
-    }
+        ang[i] = 0.2 * (R[3 * i] * qvel[3] + R[3 * i + 1] * qvel[4] + R[3 * i + 2] * qvel[5]);
+    o[L[O_PHASE]] = sin(2.0 * M_PI * phase);
+    o[L[O_PHASE] + 1] = cos(2.0 * M_PI * phase);
+    double *up_error = o + L[O_UP_ERROR], *height_error = o + L[O_HEIGHT_ERROR];
+    for (int i = 0; i < 3; i++) up_error[i] = refp ? refp[i] - up_h[i] : 0.0;
+    height_error[0] = refp ? refp[3] - height[0] : 0.0;
 }
 
 /* observation(qpos, qvel, pelvis_xmat, ref_q, phase, ref_pelvis | None, out): one state. */
+static int check_configured(void) {
+    if (!configured) PyErr_SetString(PyExc_RuntimeError, "_native: configure(layout) first (gaitpredict.kernels does)");
+    return configured;
+}
+
 static PyObject *observation(PyObject *self, PyObject *args) {
+    if (!check_configured()) return NULL;
     PyObject *o_qpos, *o_qvel, *o_xmat, *o_ref, *o_refp, *o_out;
     double phase;
     if (!PyArg_ParseTuple(args, "OOOOdOO", &o_qpos, &o_qvel, &o_xmat, &o_ref, &phase, &o_refp, &o_out)) return NULL;
     buf_t b[6] = {{0}};
     int has_refp = o_refp != Py_None;
-    if (borrow(o_qpos, &b[0], "d", 7 + NJ, 0, "qpos") || borrow(o_qvel, &b[1], "d", 6 + NJ, 0, "qvel") ||
+    if (borrow(o_qpos, &b[0], "d", L[QPOS_JOINTS] + NJ, 0, "qpos") || borrow(o_qvel, &b[1], "d", L[QVEL_JOINTS] + NJ, 0, "qvel") ||
         borrow(o_xmat, &b[2], "d", 9, 0, "pelvis_xmat") || borrow(o_ref, &b[3], "d", NJ, 0, "ref_q") ||
         (has_refp && borrow(o_refp, &b[4], "d", 4, 0, "ref_pelvis")) || borrow(o_out, &b[5], "d", OBS, 1, "out")) {
         release(b, 6);
@@ -123,8 +137,9 @@ static PyObject *observation(PyObject *self, PyObject *args) {
 /* observation_rows(state, qpos_adr, qvel_adr, xmat, ref_q, phase, ref_pelvis, out): the
  * observations of n simulations of a MuJoCo batch, from their state rows (n x nstate: qpos and
  * qvel at the given offsets) and body orientations (n x nbody x 9, the pelvis body 1), with the
- * targets (n x 23), phases (n) and reference pelvis (n x 4) of each, into out (n x 85). */
+ * targets (n x 23), phases (n) and reference pelvis (n x 4) of each, into out (n x obs size). */
 static PyObject *observation_rows(PyObject *self, PyObject *args) {
+    if (!check_configured()) return NULL;
     PyObject *o_state, *o_xmat, *o_ref, *o_phase, *o_refp, *o_out;
     Py_ssize_t qpos_adr, qvel_adr;
     if (!PyArg_ParseTuple(args, "OnnOOOOO", &o_state, &qpos_adr, &qvel_adr, &o_xmat, &o_ref, &o_phase, &o_refp,
@@ -145,7 +160,7 @@ static PyObject *observation_rows(PyObject *self, PyObject *args) {
         return NULL;
     }
     if (n * nstate * (Py_ssize_t)sizeof(double) != b[0].view.len || qpos_adr < 0 || qvel_adr < 0 ||
-        qpos_adr + 7 + NJ > nstate || qvel_adr + 6 + NJ > nstate || nx < 18 || n * nx * (Py_ssize_t)sizeof(double) != b[1].view.len) {
+        qpos_adr + L[QPOS_JOINTS] + NJ > nstate || qvel_adr + L[QVEL_JOINTS] + NJ > nstate || nx < 18 || n * nx * (Py_ssize_t)sizeof(double) != b[1].view.len) {
         release(b, 6);
         PyErr_SetString(PyExc_ValueError, "observation_rows: state (n x nstate) and xmat (n x nbody x 9) do not match");
         return NULL;
@@ -274,7 +289,7 @@ static PyObject *mlp(PyObject *self, PyObject *args) {
 static int first_pass(const double *sens, const double *state, Py_ssize_t n, Py_ssize_t ns, Py_ssize_t nx, int sub,
                       int nq, int nv, double first_time, double dt, double contact_n, int in_contact[2],
                       double max_speed, double min_height, PyObject *changes, int *nchanges) {
-    const int foot_col[2] = {SENS_R_VERTICAL, SENS_L_VERTICAL};
+    const Py_ssize_t foot_col[2] = {L[SENS_R_VERTICAL], L[SENS_L_VERTICAL]};
     int other = 0;
     *nchanges = 0;
     for (Py_ssize_t k = 0; k < n; k++) {
@@ -293,7 +308,7 @@ static int first_pass(const double *sens, const double *state, Py_ssize_t n, Py_
                 }
             }
         }
-        for (Py_ssize_t c = SENS_FALL_START; c <= SENS_LEGS; c++)
+        for (Py_ssize_t c = L[SENS_FALL_START]; c <= L[SENS_LEGS]; c++)
             if (s[c] != 0.0) other = 1; /* a fall or leg-collision sensor (or a NaN) */
         if ((k + 1) % sub == 0) { /* an interval's end */
             for (int i = 0; i < nq + nv; i++)
@@ -316,6 +331,7 @@ static int first_pass(const double *sens, const double *state, Py_ssize_t n, Py_
  * back; no fall or leg-collision sensor fires. GaitEvents.scan skips its full (numpy) analysis of
  * such a block, which would find nothing in it. */
 static PyObject *scan_block(PyObject *self, PyObject *args) {
+    if (!check_configured()) return NULL;
     PyObject *o_sens, *o_state;
     int sub, nq, nv, in_contact[2];
     double first_time, dt, contact_n, max_speed, min_height;
@@ -328,7 +344,7 @@ static PyObject *scan_block(PyObject *self, PyObject *args) {
         return NULL;
     }
     int ok = b[0].view.ndim == 2 && b[1].view.ndim == 2 && sub > 0 && b[0].view.shape[0] == b[1].view.shape[0] &&
-             b[0].view.shape[0] % sub == 0 && b[0].view.shape[1] > SENS_LEGS && nq > 2 && nv > 0 &&
+             b[0].view.shape[0] % sub == 0 && b[0].view.shape[1] > L[SENS_LEGS] && nq > 2 && nv > 0 &&
              b[1].view.shape[1] >= 1 + nq + nv;
     if (!ok) {
         release(b, 2);
@@ -355,6 +371,7 @@ static PyObject *scan_block(PyObject *self, PyObject *args) {
  * foot's contact before it); a list of n bools, True where the interval has no contact change and
  * nothing else to look at. */
 static PyObject *quiet_intervals(PyObject *self, PyObject *args) {
+    if (!check_configured()) return NULL;
     PyObject *o_sens, *o_state, *o_times, *o_contact;
     int sub, nq, nv;
     double dt, contact_n, max_speed, min_height;
@@ -373,7 +390,7 @@ static PyObject *quiet_intervals(PyObject *self, PyObject *args) {
         return NULL;
     }
     int ok = b[0].view.ndim == 3 && b[1].view.ndim == 3 && b[0].view.shape[0] == n && b[1].view.shape[0] == n &&
-             b[0].view.shape[1] == sub && b[1].view.shape[1] == sub && b[0].view.shape[2] > SENS_LEGS && nq > 2 &&
+             b[0].view.shape[1] == sub && b[1].view.shape[1] == sub && b[0].view.shape[2] > L[SENS_LEGS] && nq > 2 &&
              nv > 0 && b[1].view.shape[2] >= 1 + nq + nv;
     if (!ok) {
         release(b, 4);
@@ -443,9 +460,59 @@ static PyObject *hermite(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* configure(layout): the offsets of gaitpredict.sim.layout.KERNEL_LAYOUT (LAYOUT_N integers);
+ * every observation part must fit in the observation, the joints after the free joint's columns. */
+static PyObject *configure(PyObject *self, PyObject *args) {
+    PyObject *seq;
+    if (!PyArg_ParseTuple(args, "O!", &PyTuple_Type, &seq)) return NULL;
+    if (PyTuple_GET_SIZE(seq) != LAYOUT_N) {
+        PyErr_Format(PyExc_ValueError, "configure: expected %d offsets, found %zd", LAYOUT_N, PyTuple_GET_SIZE(seq));
+        return NULL;
+    }
+    Py_ssize_t v[LAYOUT_N];
+    for (int i = 0; i < LAYOUT_N; i++) {
+        v[i] = PyLong_AsSsize_t(PyTuple_GET_ITEM(seq, i));
+        if (v[i] == -1 && PyErr_Occurred()) return NULL;
+        if (v[i] < 0) {
+            PyErr_Format(PyExc_ValueError, "configure: offset %d is negative", i);
+            return NULL;
+        }
+    }
+    for (int i = 0; i < OBS_SIZE; i++)
+        if (v[i] + PART_WIDTH[i] > v[OBS_SIZE]) {
+            PyErr_Format(PyExc_ValueError, "configure: observation part %d does not fit in %zd values", i, v[OBS_SIZE]);
+            return NULL;
+        }
+    if (v[QPOS_JOINTS] < 7 || v[QVEL_JOINTS] < 6 || v[SENS_LEGS] < v[SENS_FALL_START]) {
+        PyErr_SetString(PyExc_ValueError, "configure: joints before the free joint's columns, or sensors out of order");
+        return NULL;
+    }
+    memcpy(L, v, sizeof L);
+    configured = 1;
+    Py_RETURN_NONE;
+}
+
+/* layout() -> the offsets in use (a tuple as configure takes it). */
+static PyObject *layout(PyObject *self, PyObject *args) {
+    if (!check_configured()) return NULL;
+    PyObject *t = PyTuple_New(LAYOUT_N);
+    if (!t) return NULL;
+    for (int i = 0; i < LAYOUT_N; i++) {
+        PyObject *x = PyLong_FromSsize_t(L[i]);
+        if (!x) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, i, x);
+    }
+    return t;
+}
+
 static PyMethodDef methods[] = {
-    {"observation", observation, METH_VARARGS, "Policy observation of the current state into out (85,)."},
-    {"observation_rows", observation_rows, METH_VARARGS, "Policy observations of a batch's simulations into out (n x 85)."},
+    {"configure", configure, METH_VARARGS, "Set the observation and sensor offsets (gaitpredict.sim.layout)."},
+    {"layout", layout, METH_NOARGS, "The offsets in use."},
+    {"observation", observation, METH_VARARGS, "Policy observation of the current state into out."},
+    {"observation_rows", observation_rows, METH_VARARGS, "Policy observations of a batch's simulations into out (n x obs size)."},
     {"mlp", mlp, METH_VARARGS, "Deterministic MLP policy action of one observation into out."},
     {"hermite", hermite, METH_VARARGS, "Cubic Hermite interpolation of a periodic curve table."},
     {"quiet_intervals", quiet_intervals, METH_VARARGS, "Which simulations' last interval has no gait event to look at."},

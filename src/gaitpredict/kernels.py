@@ -16,9 +16,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-_NJ, _OBS = 23, 85  # actuated joints, observation size
-_VERTICAL = [2, 6]  # sensor columns: vertical ground force, right and left foot
-_FALL_AND_LEGS = slice(8, 15)  # the fall sensors and the leg-collision sensor
+from gaitpredict.sim import layout as L
+
+_NJ, _OBS, _QJ, _VJ = L.NJ, L.OBS_SIZE, L.FREE_QPOS, L.FREE_QVEL
+_O = L.OBSERVATION
+_FALL_AND_LEGS = slice(L.SENS_FALL_START, L.SENS_LEGS + 1)  # the fall sensors and the leg-collision sensor
 
 
 def _borrow(a, fmt: str, n: int, name: str, writable: bool = False) -> np.ndarray:
@@ -40,7 +42,8 @@ def _borrow(a, fmt: str, n: int, name: str, writable: bool = False) -> np.ndarra
 
 def _observe(qpos, qvel, R, ref, phase, refp, o) -> None:
     """The observations of n states (rows of qpos, qvel, pelvis orientation R (n x 9), targets,
-    phases, reference pelvis or None) into o (n x 85): ``observe_one`` of _native.c on each row.
+    phases, reference pelvis or None) into o (n x obs size, ``layout.OBSERVATION``): ``observe_one``
+    of _native.c on each row.
     Sines and cosines by ``math``, which calls the C library as _native.c does (numpy's vector
     versions may differ in the last bit)."""
     q = qpos[:, 3:7]
@@ -48,30 +51,35 @@ def _observe(qpos, qvel, R, ref, phase, refp, o) -> None:
     fwd_z = 2.0 * (q[:, 1] * q[:, 3] - q[:, 0] * q[:, 2])
     yaw = [math.atan2(-z, x) for z, x in zip(fwd_z.tolist(), fwd_x.tolist())]
     c, s = np.array([math.cos(y) for y in yaw]), np.array([math.sin(y) for y in yaw])
-    o[:, 0:_NJ] = qpos[:, 7:7 + _NJ]
-    o[:, _NJ:2 * _NJ] = qvel[:, 6:6 + _NJ] * 0.1
-    o[:, 2 * _NJ:3 * _NJ] = ref - qpos[:, 7:7 + _NJ]
-    o[:, 69] = qpos[:, 1]
-    o[:, 70] = c * R[:, 1] - s * R[:, 7]  # the pelvis up axis in the heading frame
-    o[:, 71] = R[:, 4]
-    o[:, 72] = s * R[:, 1] + c * R[:, 7]
-    o[:, 73] = c * qvel[:, 0] - s * qvel[:, 2]
-    o[:, 74] = qvel[:, 1]
-    o[:, 75] = s * qvel[:, 0] + c * qvel[:, 2]
+    joints = qpos[:, _QJ:_QJ + _NJ]
+    o[:, _O["joint_angles"]] = joints
+    o[:, _O["joint_speeds"]] = qvel[:, _VJ:_VJ + _NJ] * 0.1
+    o[:, _O["target_error"]] = ref - joints
+    height, up = o[:, _O["pelvis_height"]], o[:, _O["pelvis_up"]]
+    height[:, 0] = qpos[:, 1]
+    up[:, 0] = c * R[:, 1] - s * R[:, 7]  # the pelvis up axis in the heading frame
+    up[:, 1] = R[:, 4]
+    up[:, 2] = s * R[:, 1] + c * R[:, 7]
+    v = o[:, _O["pelvis_velocity"]]
+    v[:, 0] = c * qvel[:, 0] - s * qvel[:, 2]
+    v[:, 1] = qvel[:, 1]
+    v[:, 2] = s * qvel[:, 0] + c * qvel[:, 2]
+    w = o[:, _O["pelvis_angular_velocity"]]
     for i in range(3):  # angular velocity in the world frame
-        o[:, 76 + i] = 0.2 * (R[:, 3 * i] * qvel[:, 3] + R[:, 3 * i + 1] * qvel[:, 4] + R[:, 3 * i + 2] * qvel[:, 5])
+        w[:, i] = 0.2 * (R[:, 3 * i] * qvel[:, 3] + R[:, 3 * i + 1] * qvel[:, 4] + R[:, 3 * i + 2] * qvel[:, 5])
     arg = [2.0 * math.pi * p for p in phase.tolist()]
-    o[:, 79], o[:, 80] = [math.sin(a) for a in arg], [math.cos(a) for a in arg]
+    o[:, _O["phase"]] = np.array([[math.sin(a), math.cos(a)] for a in arg]).reshape(-1, 2)
     if refp is None:
-        o[:, 81:] = 0.0
+        o[:, _O["pelvis_up_error"]] = 0.0
+        o[:, _O["pelvis_height_error"]] = 0.0
     else:
-        o[:, 81:84] = refp[:, 0:3] - o[:, 70:73]
-        o[:, 84] = refp[:, 3] - o[:, 69]
+        o[:, _O["pelvis_up_error"]] = refp[:, 0:3] - up
+        o[:, _O["pelvis_height_error"]] = refp[:, 3:4] - height
 
 
 def observation(qpos, qvel, pelvis_xmat, ref_q, phase, ref_pelvis, out) -> None:
-    """The policy observation of one state into ``out`` (85,) (``Simulator.observation``)."""
-    args = (_borrow(qpos, "d", 7 + _NJ, "qpos"), _borrow(qvel, "d", 6 + _NJ, "qvel"),
+    """The policy observation of one state into ``out`` (obs size,) (``Simulator.observation``)."""
+    args = (_borrow(qpos, "d", _QJ + _NJ, "qpos"), _borrow(qvel, "d", _VJ + _NJ, "qvel"),
             _borrow(pelvis_xmat, "d", 9, "pelvis_xmat"), _borrow(ref_q, "d", _NJ, "ref_q"))
     refp = None if ref_pelvis is None else _borrow(ref_pelvis, "d", 4, "ref_pelvis")[None]
     o = _borrow(out, "d", _OBS, "out", writable=True)
@@ -80,18 +88,18 @@ def observation(qpos, qvel, pelvis_xmat, ref_q, phase, ref_pelvis, out) -> None:
 
 def observation_rows(state, qpos_adr, qvel_adr, xmat, ref_q, phase, ref_pelvis, out) -> None:
     """The observations of the n simulations of a MuJoCo batch from their state rows and body
-    orientations (the pelvis body 1) into ``out`` (n x 85)."""
+    orientations (the pelvis body 1) into ``out`` (n x obs size)."""
     state, xmat, phase = _borrow(state, "d", -1, "state"), _borrow(xmat, "d", -1, "xmat"), _borrow(phase, "d", -1, "phase")
     n = phase.shape[0]
     nstate, nx = (state.shape[0] // n, xmat.shape[0] // n) if n else (0, 0)
     ref, refp = _borrow(ref_q, "d", n * _NJ, "ref_q"), _borrow(ref_pelvis, "d", n * 4, "ref_pelvis")
     o = _borrow(out, "d", n * _OBS, "out", writable=True)
     qpos_adr, qvel_adr = int(qpos_adr), int(qvel_adr)
-    if (n * nstate != state.shape[0] or min(qpos_adr, qvel_adr) < 0 or qpos_adr + 7 + _NJ > nstate
-            or qvel_adr + 6 + _NJ > nstate or nx < 18 or n * nx != xmat.shape[0]):
+    if (n * nstate != state.shape[0] or min(qpos_adr, qvel_adr) < 0 or qpos_adr + _QJ + _NJ > nstate
+            or qvel_adr + _VJ + _NJ > nstate or nx < 18 or n * nx != xmat.shape[0]):
         raise ValueError("observation_rows: state (n x nstate) and xmat (n x nbody x 9) do not match")
     rows = state.reshape(n, nstate)
-    _observe(rows[:, qpos_adr:qpos_adr + 7 + _NJ], rows[:, qvel_adr:qvel_adr + 6 + _NJ], xmat.reshape(n, nx)[:, 9:18],
+    _observe(rows[:, qpos_adr:qpos_adr + _QJ + _NJ], rows[:, qvel_adr:qvel_adr + _VJ + _NJ], xmat.reshape(n, nx)[:, 9:18],
              ref.reshape(n, _NJ), phase, refp.reshape(n, 4), o.reshape(n, _OBS))
 
 
@@ -172,7 +180,7 @@ def _first_pass(sens, state, sub, nq, nv, first_times, in_contact, dt, contact_n
     """``first_pass`` of _native.c on m simulations' blocks (sens m x L x ns, state m x L x nx, L a
     multiple of ``sub``; first_times (m), in_contact (m x 2) bool): whether anything but contact
     changes may be in each (m), and each row's foot loads and contact changes (m x L x 2)."""
-    loaded = sens[:, :, _VERTICAL] < -contact_n
+    loaded = sens[:, :, L.SENS_VERTICAL] < -contact_n
     changed = loaded != np.concatenate([in_contact[:, None], loaded[:, :-1]], axis=1)
     back = state[:, :, 0] < first_times[:, None] + (np.arange(state.shape[1]) + 0.5) * dt  # MuJoCo reset the state
     ends = state[:, sub - 1::sub]  # every interval's end
@@ -232,6 +240,7 @@ def _load_compiled():
         from gaitpredict import _native
     except ImportError:  # not built (no C compiler at install)
         return None
+    _native.configure(L.KERNEL_LAYOUT)  # the offsets it computes with
     return _native
 
 

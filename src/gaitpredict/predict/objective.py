@@ -22,6 +22,7 @@ import numpy as np
 from gaitpredict import coordinates as C
 from gaitpredict.config import NON_NEGATIVE, at_least, checked, name_in
 from gaitpredict.errors import ConfigError
+from gaitpredict.sim import layout
 from gaitpredict.sim.rollout import Rollout, heading_yaw
 
 #: What a constraint measures in each scored cycle.
@@ -39,7 +40,7 @@ def failure(r: Rollout, *, cycles: int = 15) -> float:
 def coordinate_series(r: Rollout, coordinate: str) -> np.ndarray:
     """One coordinate over the simulation, deg for angles and m for translations."""
     if coordinate in C.ACTUATED:
-        q = r.qpos[:, 7 + C.ACTUATED.index(coordinate)]
+        q = r.qpos[:, layout.qpos_index(coordinate)]
     else:
         q = r.coordinates()[:, C.index(coordinate)]
     return q if coordinate in C.TRANSLATIONS else np.degrees(q)

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gaitpredict import coordinates as C
 from gaitpredict.model import skeleton
+from gaitpredict.sim import layout
 
 
 @dataclass
@@ -83,7 +83,7 @@ class Rollout:
 
     def peak_knee_flexion_deg(self, side: str = "r") -> np.ndarray:
         """Peak knee flexion (deg, positive in flexion) of each completed gait cycle."""
-        j = 7 + C.ACTUATED.index(f"knee_angle_{side}")
+        j = layout.qpos_index(f"knee_angle_{side}")
         return np.array([float(np.degrees(-self.qpos[a:b + 1, j].min())) for a, b in self.cycle_bounds()])
 
     def summary(self) -> dict:

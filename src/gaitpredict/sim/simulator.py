@@ -23,7 +23,7 @@ import numpy as np
 from gaitpredict import kernels
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.model import skeleton
-from gaitpredict.sim import reference
+from gaitpredict.sim import layout, reference
 from gaitpredict.sim.condition import Condition
 from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.events import GaitEvents
@@ -50,7 +50,8 @@ class Simulator:
         #: The ``SimulatorGroup`` this simulator belongs to (None: alone).
         self.group = None
         self.dt = self.model.opt.timestep
-        self.obs_size = 3 * 23 + 1 + 3 + 3 + 3 + 2 + 4
+        layout.check_sensors(self.model)  # the kernels read the sensors at the layout's columns
+        self.obs_size = layout.OBS_SIZE
         self.nstate = mujoco.mj_stateSize(self.model, FULLPHYSICS)
         self._block = np.empty((1, cfg.control_substeps, self.model.nu))  # one interval's controls
         self._ids = np.array([self.row], np.int32)
@@ -111,10 +112,11 @@ class Simulator:
 
     def observation(self, ref_q: np.ndarray, phase: float, out: np.ndarray | None = None,
                     ref_pelvis: np.ndarray | None = None) -> np.ndarray:
-        """Observation (85,): joint angles, speeds, error to the reference targets, pelvis height,
-        pelvis up-axis / linear / angular velocity in the heading frame, phase (sin, cos), and the
-        error to the reference pelvis (up-axis in its heading frame, height): the pelvis is not
-        actuated, so this is how modified pelvis curves reach the controller."""
+        """Observation (``layout.OBSERVATION``): joint angles, speeds, error to the reference
+        targets, pelvis height, pelvis up-axis / linear / angular velocity in the heading frame,
+        phase (sin, cos), and the error to the reference pelvis (up-axis in its heading frame,
+        height): the pelvis is not actuated, so this is how modified pelvis curves reach the
+        controller."""
         o = np.empty(self.obs_size) if out is None else out
         kernels.observation(self._qpos, self._qvel, self._pelvis_xmat, ref_q, phase, ref_pelvis, o)
         return o
