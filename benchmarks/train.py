@@ -55,8 +55,7 @@ def environments_alone(init_from: str, iterations: int = 500) -> dict:
 
     from gaitpredict.policy.collect import _normalise
     from gaitpredict.policy.env import step_envs
-    from gaitpredict.policy.mlp import forward
-    from gaitpredict.policy.ppo import _numpy_layers
+    from gaitpredict.policy.networks import forward, numpy_layers
 
     cfg = PPOConfig(init_from=init_from)
     with tempfile.TemporaryDirectory() as tmp:
@@ -65,7 +64,7 @@ def environments_alone(init_from: str, iterations: int = 500) -> dict:
             from gaitpredict.policy.mlp import SHIPPED
 
             trainer.load_networks(SHIPPED)
-    actor, mean, inv_std = _numpy_layers(trainer.actor), trainer.norm.mean, 1.0 / trainer.norm.std
+    actor, mean, inv_std = numpy_layers(trainer.actor), trainer.norm.mean, 1.0 / trainer.norm.std
     envs = make_envs("imitation", cfg.clips, cfg.env, 16)
     physics = envs[0].sim.physics
     obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(envs)])

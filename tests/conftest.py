@@ -3,6 +3,9 @@ from pathlib import Path
 
 import pytest
 
+# offscreen rendering (video and report tests), chosen before MuJoCo is first imported, as the CLI does
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 

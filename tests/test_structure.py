@@ -57,3 +57,19 @@ def test_predict_does_not_import_report():
     for module, deps in graph.items():
         if module.startswith("gaitpredict.predict"):
             assert not [d for d in deps if d.startswith("gaitpredict.report")], module
+
+
+def test_importing_the_package_changes_no_global_state():
+    """No environment variable set and no Gymnasium environment registered by an import: the CLI
+    and ``policy.env.register`` do those when asked."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import os, gymnasium as gym\n"
+            "import gaitpredict.cli, gaitpredict.policy.env, gaitpredict.policy.ppo, gaitpredict.predict.run, "
+            "gaitpredict.report.html, gaitpredict.report.video\n"
+            "print(os.environ.get('MUJOCO_GL'), 'gaitpredict/Imitation-v0' in gym.registry)")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    assert out.split() == ["None", "False"]

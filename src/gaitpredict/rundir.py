@@ -111,3 +111,61 @@ def truncate_lines(path: Path, keep: int) -> None:
     if path.is_file():
         lines = path.read_text().splitlines()[:keep]
         write_text(path, "".join(line + "\n" for line in lines))
+
+
+def write_run_info(run_dir: str | Path, *, problem_sha256: str, versions: dict[str, str], **fields) -> Path:
+    """``run.json``: the code (git hash), the Python and library ``versions`` (numpy and MuJoCo
+    always), the problem's hash (what a resumed run must not change) and the caller's ``fields``."""
+    import platform
+
+    import mujoco
+    import numpy as np
+
+    from gaitpredict.provenance import git_hash
+
+    info = {**fields, "problem_sha256": problem_sha256, "git": git_hash(), "python": platform.python_version(),
+            "versions": {**versions, "mujoco": mujoco.__version__, "numpy": np.__version__}}
+    return write_json(Path(run_dir) / "run.json", info)
+
+
+def recorded_problem(run_dir: str | Path) -> str | None:
+    """The problem hash ``run.json`` records (None without one)."""
+    path = Path(run_dir) / "run.json"
+    data = read_json(path) if path.is_file() else {}
+    return data.get("problem_sha256") if isinstance(data, dict) else None
+
+
+class CsvLog:
+    """An append-only CSV log of a run (one flushed row per iteration). A new run writes the
+    header; a resumed one (``keep_rows``: the rows its checkpoint covers) cuts the log back to
+    them, so the iterations done again are not logged twice."""
+
+    def __init__(self, path: str | Path, header: list[str], *, keep_rows: int | None = None):
+        self.path = Path(path)
+        if keep_rows is not None:
+            truncate_lines(self.path, 1 + keep_rows)
+        if keep_rows is None or not self.path.is_file() or not self.path.stat().st_size:
+            write_text(self.path, ",".join(header) + "\n")
+        try:
+            self._file = open(self.path, "a", newline="")
+        except OSError as exc:
+            raise GaitError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+        import csv
+
+        self._writer = csv.writer(self._file)
+
+    def append(self, row: list) -> None:
+        self._writer.writerow(row)
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def progress_bar(enabled: bool, *, total: int | None = None, initial: int = 0, unit: str):
+    """A tqdm progress bar on stderr, or None when ``enabled`` is false."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit=unit, dynamic_ncols=True)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gaitpredict.policy.collect import Rollouts
-from gaitpredict.policy.ppo import RunningNorm, Trainer, gae
+from gaitpredict.policy.networks import RunningNorm, gae
+from gaitpredict.policy.ppo import Trainer
 
 
 def test_gae_hand_worked_with_an_episode_end():

@@ -10,6 +10,9 @@ from gaitpredict.policy.toy import ToyTrackingEnv
 
 
 def test_env_registered_and_steps(library):
+    from gaitpredict.policy.env import register
+
+    register()
     env = gym.make("gaitpredict/Imitation-v0", curves=library[:2])
     obs, info = env.reset(seed=3)
     assert obs.shape == env.observation_space.shape and info["clip"] in (0, 1)

@@ -6,6 +6,7 @@ One module per command group (``data``, ``stages``, ``predict``); each adds its 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from gaitpredict.cli import data, predict, stages
@@ -28,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # Videos render offscreen: MuJoCo picks its GL backend when first imported (after this), and EGL
+    # works headless; a MUJOCO_GL the user set (osmesa, glfw) is kept.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

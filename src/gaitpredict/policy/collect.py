@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gaitpredict.policy.env import EnvConfig
-from gaitpredict.policy.mlp import forward
+from gaitpredict.policy.networks import forward
 
 if TYPE_CHECKING:
     from gaitpredict.policy.ppo import PPOConfig

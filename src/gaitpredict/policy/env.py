@@ -196,8 +196,7 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
 
 
 def register() -> None:
+    """Register ``gaitpredict/Imitation-v0`` with Gymnasium (for ``gym.make``; the trainer builds
+    its environments directly). Importing this module registers nothing."""
     if "gaitpredict/Imitation-v0" not in gym.registry:
         gym.register(id="gaitpredict/Imitation-v0", entry_point="gaitpredict.policy.env:ImitationEnv")
-
-
-register()

@@ -15,16 +15,7 @@ import numpy as np
 
 from gaitpredict import kernels
 from gaitpredict.errors import GaitError
-
-
-def forward(layers, x: np.ndarray) -> np.ndarray:
-    """The tanh MLP (the network ``ppo`` trains) on float32 rows ``x``: ``layers`` are (W (in x
-    out), b) pairs; tanh after every layer but the last."""
-    for k, (W, b) in enumerate(layers):
-        x = x @ W + b
-        if k < len(layers) - 1:
-            np.tanh(x, out=x)
-    return x
+from gaitpredict.policy.networks import forward
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,8 @@ one bit for bit, losing at most the iteration it was killed in.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
-import platform
 import re
 import sys
 import time
@@ -39,7 +37,9 @@ from gaitpredict.config import (
 from gaitpredict.policy.collect import Rollouts, VecEnv, make_envs
 from gaitpredict.policy.env import EnvConfig
 from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.policy.networks import RunningNorm, gae, linear_layers, numpy_layers, ppo_update, torch_mlp
 from gaitpredict.provenance import git_hash
+from gaitpredict.rundir import CsvLog, progress_bar, write_run_info
 
 #: A 1-based cycle selection such as "1-8", "3" or "1,4,9-11" (``curveset.select``).
 CLIPS = Rule("a cycle selection such as 1-8 or 1,3,9-11",
@@ -93,6 +93,10 @@ class PPOConfig:
     init_from: str = ""
 
 
+#: The columns of ``metrics.csv``, one row per iteration.
+METRICS = ["steps", "iteration", "wall_s", "steps_per_s", "charts/episode_return", "charts/episode_length_s",
+           "charts/episode_cycles", "losses/policy", "losses/value", "losses/approx_kl", "losses/clipfrac", "log_std",
+           "collect_s", "update_s", "checkpoint_s"]
 #: What ``train --resume RUN --set`` may change: when to stop and how fast to run, never the problem.
 RESUMABLE = ("total_steps", "checkpoint_every_s", "torch_threads")
 
@@ -103,66 +107,6 @@ def problem_hash(cfg: PPOConfig) -> str:
     from gaitpredict.rundir import problem_hash as digest
 
     return digest(config_util.to_dict(cfg), free=RESUMABLE)
-
-
-# -- networks ---------------------------------------------------------------------------------
-
-def _mlp(torch, sizes, out_scale):
-    layers = []
-    for i in range(len(sizes) - 1):
-        lin = torch.nn.Linear(sizes[i], sizes[i + 1])
-        torch.nn.init.orthogonal_(lin.weight, gain=np.sqrt(2) if i < len(sizes) - 2 else out_scale)
-        torch.nn.init.zeros_(lin.bias)
-        layers.append(lin)
-        if i < len(sizes) - 2:
-            layers.append(torch.nn.Tanh())
-    return torch.nn.Sequential(*layers)
-
-
-def _linear_layers(net) -> list:
-    """The Linear layers of an ``_mlp``, first to last."""
-    return [m for m in net if m.__class__.__name__ == "Linear"]
-
-
-def _numpy_layers(net) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(W (in x out), b) of every Linear layer of a tanh MLP, as float32 arrays."""
-    return [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in _linear_layers(net)]
-
-
-def gae(rew: np.ndarray, val: np.ndarray, last_val: np.ndarray, done: np.ndarray, gamma: float,
-        lam: float) -> np.ndarray:
-    """Generalised advantage estimates (T x n) of rewards ``rew``, values ``val`` (T x n), the
-    value after the last step ``last_val`` (n,) and episode ends ``done`` (T x n): no value is
-    carried across an episode's end (a truncated episode's bootstrap is in its reward)."""
-    T, n = rew.shape
-    adv = np.zeros((T, n))
-    running = np.zeros(n)
-    for t in reversed(range(T)):
-        nv = last_val if t == T - 1 else val[t + 1]
-        nonterm = 1.0 - done[t]
-        delta = rew[t] + gamma * nv * nonterm - val[t]
-        running = delta + gamma * lam * nonterm * running
-        adv[t] = running
-    return adv
-
-
-class RunningNorm:
-    """Running mean / variance of observations (Chan et al. parallel update)."""
-
-    def __init__(self, n: int):
-        self.mean, self.var, self.count = np.zeros(n), np.ones(n), 1e-4
-
-    def update(self, x: np.ndarray) -> None:
-        bm, bv, bc = x.mean(0), x.var(0), x.shape[0]
-        delta = bm - self.mean
-        tot = self.count + bc
-        self.mean = self.mean + delta * bc / tot
-        self.var = (self.var * self.count + bv * bc + delta**2 * self.count * bc / tot) / tot
-        self.count = tot
-
-    @property
-    def std(self) -> np.ndarray:
-        return np.sqrt(self.var) + 1e-6
 
 
 # -- training ---------------------------------------------------------------------------------
@@ -191,8 +135,8 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         probe = make_envs(cfg.task, cfg.clips, cfg.env, 1)[0]
         n_obs, self.n_act = probe.observation_space.shape[0], probe.action_space.shape[0]
-        self.actor = _mlp(torch, (n_obs, *cfg.hidden, self.n_act), 0.01)
-        self.critic = _mlp(torch, (n_obs, *cfg.hidden, 1), 1.0)
+        self.actor = torch_mlp(torch, (n_obs, *cfg.hidden, self.n_act), 0.01)
+        self.critic = torch_mlp(torch, (n_obs, *cfg.hidden, 1), 1.0)
         self.log_std = torch.nn.Parameter(torch.full((self.n_act,), cfg.log_std_init))
         self.opt = torch.optim.Adam([*self.actor.parameters(), *self.critic.parameters()], lr=cfg.learning_rate,
                                     eps=1e-5)
@@ -294,7 +238,7 @@ class Trainer:
 
         if path.suffix == ".npz":
             policy = NumpyPolicy.load(path)
-            lins = _linear_layers(self.actor)
+            lins = linear_layers(self.actor)
             if [tuple(m.weight.shape[::-1]) for m in lins] != [w.shape for w in policy.weights]:
                 raise GaitError(f"{path}: policy layers {[w.shape for w in policy.weights]} do not match "
                                 f"hidden={self.cfg.hidden} and this environment")
@@ -323,7 +267,7 @@ class Trainer:
         self.norm.mean, self.norm.var, self.norm.count = mean, var, count
 
     def export(self) -> NumpyPolicy:
-        lins = _linear_layers(self.actor)
+        lins = linear_layers(self.actor)
         meta = {"trained_on": self.cfg.clips, "seed": self.cfg.seed, "samples": self.steps, "init_from": self.cfg.init_from,
                 "wall_s": round(self.wall_s, 1), "iteration": self.iteration, "hidden": list(self.cfg.hidden),
                 "git": git_hash(), "max_correction_rad": self.cfg.env.sim.max_correction_rad}
@@ -332,16 +276,10 @@ class Trainer:
                            tuple(m.bias.detach().numpy().astype(np.float64) for m in lins), meta)
 
     def write_run_info(self) -> None:
-        import mujoco
-        import torch
-
         from gaitpredict import config as config_util
-        from gaitpredict.rundir import write_json
 
-        info = {"config": config_util.to_dict(self.cfg), "problem_sha256": problem_hash(self.cfg), "git": git_hash(),
-                "python": platform.python_version(),
-                "versions": {"torch": torch.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}}
-        write_json(self.run_dir / "run.json", info)
+        write_run_info(self.run_dir, config=config_util.to_dict(self.cfg), problem_sha256=problem_hash(self.cfg),
+                       versions={"torch": self.torch.__version__})
 
     def _collect(self, envs: VecEnv, std: float) -> Rollouts:
         """One iteration's samples: the workers run the current networks on observations normalised
@@ -349,7 +287,7 @@ class Trainer:
         noise from seeds drawn here (so the samples do not depend on the workers' timing)."""
         mean, inv_std = self.norm.mean.copy(), 1.0 / self.norm.std
         seeds = self.rng.integers(2**63, size=len(envs.remotes))
-        out = envs.collect(self.cfg.rollout_steps, mean, inv_std, std, _numpy_layers(self.actor), seeds, snapshot=True)
+        out = envs.collect(self.cfg.rollout_steps, mean, inv_std, std, numpy_layers(self.actor), seeds, snapshot=True)
         if not (np.isfinite(out.raw_obs).all() and np.isfinite(out.rew).all() and np.isfinite(out.last_obs).all()
                 and all(np.isfinite(o).all() for o in out.truncated_obs)):
             self._diverged("the environments returned non-finite observations or rewards")
@@ -381,8 +319,6 @@ class Trainer:
 
     # the loop ------------------------------------------------------------------------------------
     def train(self, *, resume: bool = False) -> NumpyPolicy:
-        from gaitpredict.rundir import truncate_lines, write_text
-
         torch, cfg = self.torch, self.cfg
         snapshots, episodes = None, {"return": [], "length_s": [], "cycles": []}  # the last 100 ended episodes
         resumed = resume and self.checkpoint_path.is_file()
@@ -398,32 +334,19 @@ class Trainer:
 
                 self.load_networks(SHIPPED if cfg.init_from == "shipped" else Path(cfg.init_from))
             self.write_run_info()
-        metrics_path = self.run_dir / "metrics.csv"
-        if resumed:  # rows of iterations after the checkpoint are done again
-            truncate_lines(metrics_path, 1 + self.iteration)
-        if not resumed or not metrics_path.is_file() or not metrics_path.stat().st_size:
-            write_text(metrics_path, ",".join([
-                "steps", "iteration", "wall_s", "steps_per_s", "charts/episode_return", "charts/episode_length_s",
-                "charts/episode_cycles", "losses/policy", "losses/value", "losses/approx_kl", "losses/clipfrac", "log_std",
-                "collect_s", "update_s", "checkpoint_s"]) + "\n")
+        # rows of iterations after the checkpoint are done again
+        metrics = CsvLog(self.run_dir / "metrics.csv", METRICS, keep_rows=self.iteration if resumed else None)
         seed_seq = np.random.SeedSequence([cfg.seed, 0])  # the first episodes' seeds (a resumed run replays its own)
         envs = VecEnv(cfg, seed_seq, snapshots)
-        mfile = open(metrics_path, "a", newline="")
-        writer = csv.writer(mfile)
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=cfg.total_steps, initial=self.steps, unit="step", dynamic_ncols=True)
+        bar = progress_bar(self.progress, total=cfg.total_steps, initial=self.steps, unit="step")
         try:  # TensorBoard when installed; the CSV is always written
             from torch.utils.tensorboard import SummaryWriter
 
             tb = SummaryWriter(str(self.run_dir / "tensorboard"))
         except ImportError:
             tb = None
-        n, T = envs.n, cfg.rollout_steps
+        B = envs.n * cfg.rollout_steps  # samples per iteration
         last_ckpt, ckpt_s = time.perf_counter(), 0.0
-        params = [*self.actor.parameters(), *self.critic.parameters()]
         try:
             while self.steps < cfg.total_steps:
                 t_iter = time.perf_counter()
@@ -441,43 +364,10 @@ class Trainer:
                 t_up = time.perf_counter()
                 val, last_val, rew = self._values(batch)
                 adv = gae(rew, val, last_val, batch.done, cfg.gamma, cfg.gae_lambda)
-                ret = adv + val
-                # PPO update
-                B = T * n
-                X = torch.as_tensor(batch.obs.reshape(B, -1), dtype=torch.float32)
-                A = torch.as_tensor(batch.act.reshape(B, -1), dtype=torch.float32)
-                LP = torch.as_tensor(batch.logp.reshape(B), dtype=torch.float32)
-                ADV = torch.as_tensor(adv.reshape(B), dtype=torch.float32)
-                RET = torch.as_tensor(ret.reshape(B), dtype=torch.float32)
-                kls, clipfracs, pls, vls = [], [], [], []
-                for _ in range(cfg.epochs):
-                    perm = torch.as_tensor(self.rng.permutation(B))
-                    for s in range(0, B, cfg.minibatch):
-                        idx = perm[s:s + cfg.minibatch]
-                        mu = self.actor(X[idx])
-                        # log std is annealed on a schedule, not learned: it enters as a constant.
-                        newlp = -0.5 * (((A[idx] - mu) / std) ** 2).sum(1)
-                        ratio = torch.exp(newlp - LP[idx])
-                        adv_mb = ADV[idx]
-                        adv_mb = (adv_mb - adv_mb.mean()) / (adv_mb.std() + 1e-8)
-                        pl = -torch.min(ratio * adv_mb, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv_mb).mean()
-                        vl = 0.5 * ((self.critic(X[idx])[:, 0] - RET[idx]) ** 2).mean()
-                        loss = pl + cfg.value_coef * vl
-                        if not torch.isfinite(loss):
-                            self._diverged(f"non-finite loss (policy {pl.item():.4g}, value {vl.item():.4g})")
-                        self.opt.zero_grad()
-                        loss.backward()
-                        torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
-                        self.opt.step()
-                        with torch.no_grad():
-                            lr_ = newlp - LP[idx]
-                            kls.append(float(((torch.exp(lr_) - 1) - lr_).mean()))
-                            clipfracs.append(float(((ratio - 1).abs() > cfg.clip).float().mean()))
-                            pls.append(float(pl))
-                            vls.append(float(vl))
-                with torch.no_grad():
-                    if not all(bool(torch.isfinite(p).all()) for p in params):
-                        self._diverged("non-finite network weights after the update")
+                try:
+                    losses = ppo_update(torch, self.actor, self.critic, self.opt, batch, adv, adv + val, std, cfg, self.rng)
+                except FloatingPointError as exc:
+                    self._diverged(str(exc))
                 t_update = time.perf_counter() - t_up
                 dt_iter = time.perf_counter() - t_iter
                 self.wall_s += dt_iter
@@ -485,16 +375,15 @@ class Trainer:
                 self.iteration += 1
                 mean_ret, mean_len, mean_cyc = (float(np.mean(episodes[k][-100:])) if episodes[k] else float("nan")
                                                 for k in ("return", "length_s", "cycles"))
-                writer.writerow([self.steps, self.iteration, round(self.wall_s, 2), round(B / dt_iter, 1),
-                                 round(mean_ret, 4), round(mean_len, 3), round(mean_cyc, 3), round(np.mean(pls), 5),
-                                 round(np.mean(vls), 5), round(np.mean(kls), 6), round(np.mean(clipfracs), 4),
+                metrics.append([self.steps, self.iteration, round(self.wall_s, 2), round(B / dt_iter, 1),
+                                 round(mean_ret, 4), round(mean_len, 3), round(mean_cyc, 3), round(losses['policy'], 5),
+                                 round(losses['value'], 5), round(losses['approx_kl'], 6), round(losses['clipfrac'], 4),
                                  round(float(np.log(std)), 4), round(t_collect, 3), round(t_update, 3),
                                  round(ckpt_s, 4)])
-                mfile.flush()
                 if tb is not None:
                     for key, val in (("charts/episode_return", mean_ret), ("charts/episode_length_s", mean_len),
-                                     ("losses/approx_kl", float(np.mean(kls))), ("losses/clipfrac", float(np.mean(clipfracs))),
-                                     ("losses/value", float(np.mean(vls)))):
+                                     ("losses/approx_kl", losses["approx_kl"]), ("losses/clipfrac", losses["clipfrac"]),
+                                     ("losses/value", losses["value"])):
                         tb.add_scalar(key, val, self.steps)
                 if bar is not None:
                     bar.update(B)
@@ -507,7 +396,7 @@ class Trainer:
                     ckpt_s = last_ckpt - t_ck  # logged with the next row
         finally:
             envs.close()
-            mfile.close()
+            metrics.close()
             if tb is not None:
                 tb.close()
             if bar is not None:

@@ -15,10 +15,8 @@ their digest, and continues: a killed run ends where an unbroken one ends.
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
-import platform
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -34,8 +32,16 @@ from gaitpredict.errors import GaitError
 from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
-from gaitpredict.provenance import git_hash
-from gaitpredict.rundir import atomic_path, problem_hash, save_npz, truncate_lines, write_json
+from gaitpredict.rundir import (
+    CsvLog,
+    atomic_path,
+    problem_hash,
+    progress_bar,
+    recorded_problem,
+    save_npz,
+    write_json,
+    write_run_info,
+)
 from gaitpredict.sim import realism
 
 
@@ -74,6 +80,9 @@ class PredictConfig:
 
 FULL = dict(max_minutes=90.0, restarts="ipop", max_restarts=6)
 #: What ``--resume RUN --set`` may change: when to stop and where to evaluate, never the problem.
+#: The columns of ``generations.csv``, one row per generation.
+GENERATIONS = ["generation", "restart", "evaluations", "best_objective", "gen_best", "gen_median", "success_rate",
+               "best_failure", "best_constraints", "gen_best_failure_term", "gen_best_constraints", "wall_s"]
 RESUMABLE = ("max_generations", "max_minutes", "target_objective", "max_restarts", "executor", "workers",
              "ray_address")
 
@@ -220,14 +229,10 @@ class PredictionRun:
         return meta
 
     def write_run_info(self) -> None:
-        import mujoco
-
         self.run_dir.mkdir(parents=True, exist_ok=True)
         write_json(self.run_dir / "config.json", config_util.to_dict(self.cfg))
-        write_json(self.run_dir / "run.json", {
-            "git": git_hash(), "python": platform.python_version(),
-            "versions": {"mujoco": mujoco.__version__, "cma": cma.__version__, "numpy": np.__version__},
-            "problem_sha256": problem_of(self.cfg), "parameters": self.space.size, "labels": self.space.labels()})
+        write_run_info(self.run_dir, problem_sha256=problem_of(self.cfg), versions={"cma": cma.__version__},
+                       parameters=self.space.size, labels=self.space.labels())
 
     # the loop --------------------------------------------------------------------------------
     def search(self, executor, *, resume: bool = False, progress: bool = True) -> SearchState:
@@ -242,19 +247,9 @@ class PredictionRun:
             st.wall_s = saved["wall_s"]
         else:
             self.write_run_info()
-        csv_path = self.run_dir / "generations.csv"
-        if resume and csv_path.is_file():  # drop rows of a generation whose state was not saved
-            truncate_lines(csv_path, len(replay) + 1)
-        if not resume or not csv_path.is_file():
-            with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as f:
-                csv.writer(f).writerow(["generation", "restart", "evaluations", "best_objective", "gen_best",
-                                        "gen_median", "success_rate", "best_failure", "best_constraints",
-                                        "gen_best_failure_term", "gen_best_constraints", "wall_s"])
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(initial=len(replay), unit="gen", dynamic_ncols=True)
+        # a resumed run drops the rows of a generation whose state was not saved
+        log = CsvLog(self.run_dir / "generations.csv", GENERATIONS, keep_rows=len(replay) if resume else None)
+        bar = progress_bar(progress, initial=len(replay), unit="gen")
         try:
             while True:
                 replaying = st.generation < len(replay)
@@ -303,19 +298,19 @@ class PredictionRun:
                 st.wall_s += time.perf_counter() - t0
                 gb, best = results[i]["phases"][0], st.best_summary["phases"][0]
                 success = float(np.mean([r["success_rate"] for r in results]))
-                with open(csv_path, "a", newline="") as f:
-                    csv.writer(f).writerow([
-                        st.generation, st.restart, st.evaluations, round(st.best_objective, 6), round(objs[i], 6),
-                        round(float(np.median(objs)), 6), round(success, 4),
-                        round(best["terms"].get("failure", float("nan")), 6), round(self._constraints(best), 4),
-                        round(gb["terms"].get("failure", float("nan")), 6), round(self._constraints(gb), 4),
-                        round(st.wall_s, 2)])
+                log.append([
+                    st.generation, st.restart, st.evaluations, round(st.best_objective, 6), round(objs[i], 6),
+                    round(float(np.median(objs)), 6), round(success, 4),
+                    round(best["terms"].get("failure", float("nan")), 6), round(self._constraints(best), 4),
+                    round(gb["terms"].get("failure", float("nan")), 6), round(self._constraints(gb), 4),
+                    round(st.wall_s, 2)])
                 self.save_state(st)
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(best=f"{st.best_objective:.3f}", success=f"{100 * success:.0f}%", **{
                         k.replace(" ", "_"): "-" if v is None else f"{v:.1f}" for k, v in best["constraints"].items()})
         finally:
+            log.close()
             if bar is not None:
                 bar.close()
         return st
@@ -395,9 +390,6 @@ def load_config(run_dir: Path) -> PredictConfig:
 
 def check_problem(run_dir: Path, cfg: PredictConfig) -> None:
     """A one-line error unless ``cfg`` is the problem the run in ``run_dir`` was started on."""
-    info = Path(run_dir) / "run.json"
-    data = E.load_json(info) if info.is_file() else {}
-    recorded = data.get("problem_sha256") if isinstance(data, dict) else None
-    if recorded != problem_of(cfg):
+    if recorded_problem(run_dir) != problem_of(cfg):
         raise GaitError(f"{Path(run_dir) / 'config.json'}: does not describe the problem this run was started on "
                         f"(run.json records another; edited by hand?); nothing was changed")

@@ -1,7 +1,8 @@
 """Offscreen video of simulated gaits, side by side, camera following the pelvis.
 
-Uses MuJoCo's renderer with EGL (set ``MUJOCO_GL=osmesa`` to use OSMesa instead); the project's
-setup installs the system libraries. Frames are written with imageio's bundled ffmpeg.
+Uses MuJoCo's renderer offscreen: the ``gaitpredict`` command sets ``MUJOCO_GL=egl`` unless it is
+set (``osmesa`` uses OSMesa instead); a program importing the package sets it before importing
+MuJoCo. The project's setup installs the system libraries. Frames are written with imageio's bundled ffmpeg.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ def _renderer(model, width: int, height: int):
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:  # the GL backend is a system dependency: report it in one line
-        raise GaitError(f"offscreen rendering failed with MUJOCO_GL={os.environ['MUJOCO_GL']} ({exc}); "
-                        "install libegl1 / libosmesa6 (make system-deps)") from None
+        raise GaitError(f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')} ({exc}); "
+                        "set MUJOCO_GL=egl (or osmesa) before MuJoCo is imported, and install libegl1 / libosmesa6 "
+                        "(make system-deps)") from None
 
 
 def render_frames(qpos_tracks: list[np.ndarray], dt_s: float, *, model_cfg=None, body=None, fps: int = 30,

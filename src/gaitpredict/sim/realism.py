@@ -48,7 +48,9 @@ def measured_grf_bw() -> np.ndarray | None:
         return None
     with np.load(MEASURED_GRF_FILE, allow_pickle=False) as z:
         g = np.asarray(z["grf"], dtype=float)
-    return _resample(g.mean(axis=0))
+    out = _resample(g.mean(axis=0))
+    out.flags.writeable = False  # cached: shared by every caller
+    return out
 
 
 def _resample(y: np.ndarray) -> np.ndarray:
