@@ -31,305 +31,26 @@ import hashlib
 import itertools
 import json
 import math
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from gaitpredict import coordinates as C
 from gaitpredict.errors import DataFormatError
-
-_Z, _X, _Y = (0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
-
-#: Joints of the skeleton by the bodies they connect (parent, child; side suffix removed): the
-#: joint's name and its rotational coordinates with their canonical right-side axes (gait2392's,
-#: as in subject1.json); the left side's axes are mirrored through the sagittal plane.
-JOINTS: dict[tuple[str, str], tuple[str, tuple[tuple[str, tuple[float, float, float]], ...]]] = {
-    ("ground", "pelvis"): ("pelvis", (("pelvis_tilt", _Z), ("pelvis_list", _X), ("pelvis_rotation", _Y))),
-    ("pelvis", "femur"): ("hip", (("hip_flexion", _Z), ("hip_adduction", _X), ("hip_rotation", _Y))),
-    ("femur", "tibia"): ("knee", (("knee_angle", _Z),)),
-    ("tibia", "talus"): ("ankle", (("ankle_angle", (-0.10501355, -0.17402245, 0.97912632)),)),
-    ("talus", "calcn"): ("subtalar", (("subtalar_angle", (0.78717961, 0.60474746, -0.12094949)),)),
-    ("calcn", "toes"): ("mtp", (("mtp_angle", (-0.5809544, 0.0, 0.81393611)),)),
-    ("pelvis", "torso"): ("lumbar", (("lumbar_extension", _Z), ("lumbar_bending", _X), ("lumbar_rotation", _Y))),
-    ("torso", "humerus"): ("shoulder", (("arm_flex", _Z), ("arm_add", _X), ("arm_rot", _Y))),
-    ("humerus", "ulna"): ("elbow", (("elbow_flex", (0.22604696, 0.022269, 0.97386183)),)),
-    ("ulna", "radius"): ("radioulnar", (("pro_sup", (0.05639803, 0.99840646, 0.001952)),)),
-    ("radius", "hand"): ("wrist", (("wrist_flex", _Z), ("wrist_dev", _X))),
-}
-#: The pelvis's translations (free joint), canonical axes.
-PELVIS_TRANSLATIONS = (("pelvis_tx", _X), ("pelvis_ty", _Y), ("pelvis_tz", _Z))
-#: Bodies the skeleton needs from every model; the arm bodies come all or none.
-LEG_BODIES = ("pelvis",) + tuple(f"{b}_{s}" for s in "rl" for b in ("femur", "tibia", "talus", "calcn", "toes")) + ("torso",)
-ARM_BODIES = tuple(f"{b}_{s}" for s in "rl" for b in ("humerus", "ulna", "radius", "hand"))
-#: A matched axis must lie within this angle of its canonical axis (deg).
-MAX_AXIS_ANGLE_DEG = 45.0
-#: Knee flexion range of walking (rad, gait2392 sign), over which a frozen knee translation's error is measured.
-WALKING_KNEE_RAD = (-math.radians(75.0), 0.0)
-#: Range given to a coordinate the model lacks (rad).
-DEFAULT_RANGE_RAD = (-math.pi / 2, math.pi / 2)
-SUPPORTED_JOINTS = ("CustomJoint", "PinJoint", "WeldJoint")
-
-
-def _mirror(axis) -> tuple[float, float, float]:
-    """A rotation axis mirrored through the sagittal (x-y) plane: an axial vector keeps z, flips x, y."""
-    return (-axis[0], -axis[1], axis[2])
-
-
-def _side(body: str) -> str:
-    return body[-1] if body.endswith(("_r", "_l")) else ""
-
-
-def _base(body: str) -> str:
-    return body[:-2] if _side(body) else body
-
-
-def canonical(joint: tuple[str, str], side: str) -> list[tuple[str, np.ndarray]]:
-    """The canonical coordinates of a joint (parent, child bases) on a side: names and unit axes."""
-    out = []
-    for base, axis in JOINTS[joint][1]:
-        a = np.array(_mirror(axis) if side == "l" else axis, dtype=float)
-        out.append((f"{base}_{side}" if side else base, a / np.linalg.norm(a)))
-    return out
-
-
-# -- XML ----------------------------------------------------------------------------------------
-
-class _Reader:
-    """Numbers and vectors out of the XML, each failure a one-line error naming the file."""
-
-    def __init__(self, path: Path):
-        self.path = path
-
-    def fail(self, message: str):
-        raise DataFormatError(self.path, message)
-
-    def text(self, elem: ET.Element, tag: str, what: str, default: str | None = None) -> str:
-        child = elem.find(tag)
-        if child is None or child.text is None or not child.text.strip():
-            if default is not None:
-                return default
-            self.fail(f"{what}: expected a <{tag}> element")
-        return child.text.strip()
-
-    def numbers(self, elem: ET.Element, tag: str, what: str, n: int | None = None,
-                default: str | None = None) -> list[float]:
-        raw = self.text(elem, tag, what, default)
-        try:
-            vals = [float(v) for v in raw.split()]
-        except ValueError:
-            self.fail(f"{what}: <{tag}> expected numbers, found {raw!r}")
-        if n is not None and len(vals) != n:
-            self.fail(f"{what}: <{tag}> expected {n} numbers, found {len(vals)} ({raw!r})")
-        if not all(math.isfinite(v) for v in vals):
-            self.fail(f"{what}: <{tag}> expected finite numbers, found {raw!r}")
-        return vals
-
-
-def _function(rd: _Reader, axis_elem: ET.Element, what: str):
-    """The transform function of a TransformAxis: (kind, f, slope) with kind constant, linear or spline."""
-    fun = None
-    for child in axis_elem:
-        if child.tag in ("coordinates", "axis"):
-            continue
-        fun = child
-        break
-    if fun is None:
-        return "constant", (lambda q: 0.0), 0.0
-    if fun.tag == "function":  # OpenSim 3 wraps the function in <function>
-        inner = list(fun)
-        if not inner:
-            return "constant", (lambda q: 0.0), 0.0
-        fun = inner[0]
-    return _parse_function(rd, fun, what)
-
-
-def _parse_function(rd: _Reader, fun: ET.Element, what: str):
-    tag = fun.tag
-    if tag == "Constant":
-        v = rd.numbers(fun, "value", what, 1)[0]
-        return "constant", (lambda q, v=v: v), 0.0
-    if tag == "LinearFunction":
-        a, b = rd.numbers(fun, "coefficients", what, 2)
-        if b != 0.0:
-            rd.fail(f"{what}: LinearFunction with an offset ({b:g}) is not supported; expected coefficients 'a 0'")
-        return "linear", (lambda q, a=a: a * q), a
-    if tag == "MultiplierFunction":
-        scale = rd.numbers(fun, "scale", what, 1)[0]
-        inner = fun.find("function")
-        inner = list(inner)[0] if inner is not None and len(inner) else None
-        if inner is None:
-            rd.fail(f"{what}: MultiplierFunction without a function")
-        kind, f, slope = _parse_function(rd, inner, what)
-        return kind, (lambda q, f=f, s=scale: s * f(q)), slope * scale
-    if tag in ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction"):
-        x = np.array(rd.numbers(fun, "x", what))
-        y = np.array(rd.numbers(fun, "y", what))
-        if x.size != y.size or x.size < 2 or np.any(np.diff(x) <= 0):
-            rd.fail(f"{what}: {tag} expected increasing x and as many y values")
-        f = (lambda q, x=x, y=y: float(np.interp(q, x, y))) if tag == "PiecewiseLinearFunction" else _fmm_spline(x, y)
-        return "spline", f, float("nan")
-    rd.fail(f"{what}: transform function {tag} is not supported; expected Constant, LinearFunction, "
-            "MultiplierFunction or a spline")
-
-
-def _fmm_spline(x: np.ndarray, y: np.ndarray):
-    """The cubic spline of SIMM and OpenSim's SimmSpline (Forsythe, Malcolm and Moler 1977: end
-    third derivatives from the cubics through the first and last four points)."""
-    n = x.size
-    if n < 3:
-        return lambda q: float(np.interp(q, x, y))
-    d = np.diff(x)
-    b = np.empty(n)
-    c = np.zeros(n)
-    b[0], b[-1] = -d[0], -d[-1]
-    slopes = np.diff(y) / d
-    b[1:-1] = 2 * (d[:-1] + d[1:])
-    c[1:-1] = slopes[1:] - slopes[:-1]
-    if n > 3:
-        c0 = c[2] / (x[3] - x[1]) - c[1] / (x[2] - x[0])
-        cn = c[-2] / (x[-1] - x[-3]) - c[-3] / (x[-2] - x[-4])
-        c[0] = c0 * d[0] ** 2 / (x[3] - x[0])
-        c[-1] = -cn * d[-1] ** 2 / (x[-1] - x[-4])
-    dd = np.append(d, d[-1])
-    for i in range(1, n):
-        t = dd[i - 1] / b[i - 1]
-        b[i] -= t * dd[i - 1]
-        c[i] -= t * c[i - 1]
-    sigma = np.empty(n)
-    sigma[-1] = c[-1] / b[-1]
-    for i in range(n - 2, -1, -1):
-        sigma[i] = (c[i] - dd[i] * sigma[i + 1]) / b[i]
-    bb = np.empty(n)
-    bb[:-1] = slopes - d * (sigma[1:] + 2 * sigma[:-1])
-    bb[-1] = slopes[-1] + d[-1] * (sigma[-2] + 2 * sigma[-1])
-    cc = 3 * sigma
-    ddd = np.append((sigma[1:] - sigma[:-1]) / d, (sigma[-1] - sigma[-2]) / d[-1])
-
-    def f(q: float) -> float:
-        i = int(np.clip(np.searchsorted(x, q, side="right") - 1, 0, n - 1))
-        h = q - x[i]
-        return float(y[i] + h * (bb[i] + h * (cc[i] + h * ddd[i])))
-
-    return f
-
-
-def _rotation(ori) -> np.ndarray:
-    """OpenSim's body-fixed X-Y-Z orientation (rad) as a rotation matrix."""
-    return Rotation.from_euler("XYZ", ori).as_matrix()
-
-
-# -- the model's bodies and joints ---------------------------------------------------------------
-
-def _parse(path: Path):
-    rd = _Reader(path)
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise DataFormatError(path, f"malformed XML ({exc}); expected an OpenSim model (.osim)",
-                              line=exc.position[0]) from None
-    except OSError as exc:
-        raise DataFormatError(path, f"cannot read file ({exc.strerror})") from None
-    model = root if root.tag == "Model" else root.find("Model")
-    if model is None:
-        rd.fail(f"expected an <OpenSimDocument> with a <Model>, found <{root.tag}>")
-    bodyset = model.find("BodySet/objects")
-    if bodyset is None:
-        rd.fail("expected a <BodySet> with <objects>")
-    bodies, joints = {}, []
-    for b in bodyset.findall("Body"):
-        name = b.get("name", "")
-        what = f"body {name}"
-        mass = rd.numbers(b, "mass", what, 1)[0]
-        if mass < 0:
-            rd.fail(f"{what}: expected a non-negative mass, found {mass:g}")
-        com = rd.numbers(b, "mass_center", what, 3, default="0 0 0")
-        if b.find("inertia") is not None:  # OpenSim 4: Ixx Iyy Izz Ixy Ixz Iyz
-            inertia = rd.numbers(b, "inertia", what, 6)
-        else:
-            inertia = [rd.numbers(b, f"inertia_{k}", what, 1, default="0")[0] for k in ("xx", "yy", "zz", "xy", "xz", "yz")]
-        bodies[name] = {"mass": mass, "mass_center": com, "inertia": inertia}
-        holder = b.find("Joint")  # OpenSim 3: the joint to the parent lives in the child body
-        if holder is not None and len(holder):
-            joints.append((list(holder)[0], name))
-    jointset = model.find("JointSet/objects")
-    if jointset is not None:
-        joints += [(j, None) for j in jointset]
-    return rd, model, bodies, joints
-
-
-def _frame_v4(rd: _Reader, joint: ET.Element, socket: str, what: str):
-    """(body, translation, orientation) of a joint's parent or child frame in an OpenSim 4 file."""
-    ref = rd.text(joint, f"socket_{socket}_frame", what, default="") or rd.text(
-        joint, f"socket_{socket}_frame_connectee_name", what, default="")
-    if not ref:
-        rd.fail(f"{what}: expected <socket_{socket}_frame>")
-    for frame in joint.findall("frames/PhysicalOffsetFrame"):
-        if frame.get("name") == ref:
-            parent = rd.text(frame, "socket_parent", what, default="") or rd.text(
-                frame, "socket_parent_connectee_name", what, default="")
-            return (parent.rstrip("/").split("/")[-1], rd.numbers(frame, "translation", what, 3, default="0 0 0"),
-                    rd.numbers(frame, "orientation", what, 3, default="0 0 0"))
-    return ref.rstrip("/").split("/")[-1], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-
-
-def _joint_frames(rd: _Reader, joint: ET.Element, owner: str | None, what: str):
-    if owner is not None:  # OpenSim 3
-        parent = rd.text(joint, "parent_body", what)
-        return (parent, rd.numbers(joint, "location_in_parent", what, 3, default="0 0 0"),
-                rd.numbers(joint, "orientation_in_parent", what, 3, default="0 0 0"),
-                owner, rd.numbers(joint, "location", what, 3, default="0 0 0"),
-                rd.numbers(joint, "orientation", what, 3, default="0 0 0"))
-    parent, pt, po = _frame_v4(rd, joint, "parent", what)
-    child, ct, co = _frame_v4(rd, joint, "child", what)
-    return parent, pt, po, child, ct, co
-
-
-def _coordinates(rd: _Reader, joint: ET.Element, what: str) -> dict[str, dict]:
-    out = {}
-    for c in joint.findall("CoordinateSet/objects/Coordinate") + joint.findall("coordinates/Coordinate"):
-        name = c.get("name", "")
-        cw = f"{what}, coordinate {name}"
-        out[name] = {"range": rd.numbers(c, "range", cw, 2),
-                     "default": rd.numbers(c, "default_value", cw, 1, default="0")[0],
-                     "translational": rd.text(c, "motion_type", cw, default="rotational") == "translational"}
-    return out
-
-
-def _transform_axes(rd: _Reader, joint: ET.Element, jtype: str, coords: dict, what: str):
-    """(rotations, translations): lists of (coordinate or None, axis, kind, f, slope)."""
-    if jtype == "WeldJoint":
-        return [], []
-    if jtype == "PinJoint":
-        if len(coords) != 1:
-            rd.fail(f"{what}: expected one coordinate, found {len(coords)}")
-        return [(next(iter(coords)), np.array(_Z), "linear", (lambda q: q), 1.0)], []
-    rot, trans = [], []
-    st = joint.find("SpatialTransform")
-    if st is None:
-        rd.fail(f"{what}: CustomJoint without a <SpatialTransform>")
-    for ax in st.findall("TransformAxis"):
-        axname = ax.get("name", "")
-        aw = f"{what}, {axname}"
-        names = rd.text(ax, "coordinates", aw, default="").split()
-        axis = np.array(rd.numbers(ax, "axis", aw, 3))
-        norm = float(np.linalg.norm(axis))
-        if norm == 0.0:
-            rd.fail(f"{aw}: expected a non-zero axis")
-        kind, f, slope = _function(rd, ax, aw)
-        if len(names) > 1:
-            rd.fail(f"{aw}: a function of several coordinates ({', '.join(names)}) is not supported")
-        name = names[0] if names else None
-        if name is not None and name not in coords:
-            rd.fail(f"{aw}: coordinate {name!r} is not one of the joint's ({', '.join(coords)})")
-        if name is None or kind == "constant":
-            kind, slope, name = "constant", 0.0, None
-        if abs(norm - 1.0) > 1e-6:  # keep the file's digits when it is a unit vector already
-            axis = axis / norm
-        entry = (name, axis, kind, f, slope)
-        (rot if axname.startswith("rotation") else trans).append(entry)
-    return rot, trans
+from gaitpredict.model import osim_xml as X
+from gaitpredict.model.joints import (
+    ARM_BODIES,
+    DEFAULT_RANGE_RAD,
+    JOINTS,
+    LEG_BODIES,
+    MAX_AXIS_ANGLE_DEG,
+    PELVIS_TRANSLATIONS,
+    SUPPORTED_JOINTS,
+    WALKING_KNEE_RAD,
+    base_of,
+    canonical,
+    side_of,
+)
 
 
 def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
@@ -339,7 +60,7 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
     (default: the built-in subject1's).
     """
     path = Path(path)
-    rd, model, raw_bodies, raw_joints = _parse(path)
+    rd, model, raw_bodies, raw_joints = X.parse(path)
     if template is None:
         from gaitpredict.model import skeleton
 
@@ -354,9 +75,9 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
         what = f"joint {jname} ({jtype})"
         if jtype not in SUPPORTED_JOINTS:
             rd.fail(f"{what}: joint type {jtype} is not supported; expected one of {', '.join(SUPPORTED_JOINTS)}")
-        parent, pt, po, child, ct, co = _joint_frames(rd, joint, owner, what)
-        key = (_base(parent), _base(child))
-        if key not in JOINTS or (_side(parent) and _side(parent) != _side(child)):
+        parent, pt, po, child, ct, co = X.joint_frames(rd, joint, owner, what)
+        key = (base_of(parent), base_of(child))
+        if key not in JOINTS or (side_of(parent) and side_of(parent) != side_of(child)):
             rd.fail(f"{what} connects {parent} to {child}: not a joint of the gait2392 skeleton "
                     f"(expected e.g. pelvis-femur_r, femur_r-tibia_r, tibia_r-talus_r)")
         if child not in raw_bodies:
@@ -367,15 +88,15 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
         if any(abs(v) > 1e-12 for v in ct):
             rd.fail(f"{what}: the joint frame is offset from {child}'s origin by {ct}; expected 0 0 0 "
                     "(gait2392 models place the joint at the child's origin)")
-        if not np.allclose(_rotation(po), _rotation(co), atol=1e-9):
+        if not np.allclose(X.rotation(po), X.rotation(co), atol=1e-9):
             rd.fail(f"{what}: parent and child joint frames are oriented differently ({po} vs {co}); "
                     "expected equal orientations (the skeleton's bodies keep their parent's orientation)")
-        R = _rotation(po)
-        coords = _coordinates(rd, joint, what)
-        rot, trans = _transform_axes(rd, joint, jtype, coords, what)
+        R = X.rotation(po)
+        coords = X.coordinates(rd, joint, what)
+        rot, trans = X.transform_axes(rd, joint, jtype, coords, what)
         body = _figure_body(rd, raw_bodies[child], parent, f"body {child}")
         location = np.array(pt, dtype=float)
-        side = _side(child)
+        side = side_of(child)
         # translations: constants fold into the joint location; a coordinate's spline is frozen (pin)
         for name, axis, kind, f, _ in trans:
             if kind == "constant":
@@ -447,7 +168,7 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
     }
 
 
-def _figure_body(rd: _Reader, raw: dict, parent: str, what: str) -> dict:
+def _figure_body(rd: X.Reader, raw: dict, parent: str, what: str) -> dict:
     xx, yy, zz, xy, xz, yz = raw["inertia"]
     if max(abs(xy), abs(xz), abs(yz)) > 1e-9 * max(abs(xx), abs(yy), abs(zz), 1e-12):
         # the skeleton's inertias are diagonal in the body's axes (gait2392's products are all zero)
@@ -518,7 +239,7 @@ def _leg_length(bodies: dict) -> float:
     return float(sum(np.linalg.norm(bodies[b]["location_in_parent"]) for b in ("tibia_r", "talus_r")))
 
 
-def _borrow_arms(rd: _Reader, bodies: dict, template: dict, total: float, notes: list[str]) -> None:
+def _borrow_arms(rd: X.Reader, bodies: dict, template: dict, total: float, notes: list[str]) -> None:
     """Arms for a model without them: the template's, scaled to leg length and body mass; their
     mass and first moment taken from the torso, so the total mass and the upper body's centre of
     mass stay the model's."""
@@ -556,9 +277,9 @@ def _add_missing_coordinates(bodies: dict, notes: list[str]) -> None:
     """Every actuated coordinate of the skeleton a hinge: one the model lacks turns about the
     canonical axis (a welded lumbar joint, say)."""
     for body_name, body in bodies.items():
-        key = (_base(body["parent"]), _base(body_name))
+        key = (base_of(body["parent"]), base_of(body_name))
         have = {a["coordinate"] for a in body["rotation_axes"]}
-        for cname, caxis in canonical(key, _side(body_name)):
+        for cname, caxis in canonical(key, side_of(body_name)):
             if cname in C.ACTUATED and cname not in have:
                 body["rotation_axes"].append({"coordinate": cname, "axis": [float(v) for v in caxis]})
                 body["coordinates"][cname] = list(DEFAULT_RANGE_RAD)

@@ -1,0 +1,249 @@
+"""The OpenSim model file's XML (OpenSim 3 and 4 layouts): bodies, joints, their frames,
+coordinates and transform axes, each failure a one-line error naming the file."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gaitpredict.errors import DataFormatError
+
+_Z = (0.0, 0.0, 1.0)
+
+
+class Reader:
+    """Numbers and vectors out of the XML, each failure a one-line error naming the file."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def fail(self, message: str):
+        raise DataFormatError(self.path, message)
+
+    def text(self, elem: ET.Element, tag: str, what: str, default: str | None = None) -> str:
+        child = elem.find(tag)
+        if child is None or child.text is None or not child.text.strip():
+            if default is not None:
+                return default
+            self.fail(f"{what}: expected a <{tag}> element")
+        return child.text.strip()
+
+    def numbers(self, elem: ET.Element, tag: str, what: str, n: int | None = None,
+                default: str | None = None) -> list[float]:
+        raw = self.text(elem, tag, what, default)
+        try:
+            vals = [float(v) for v in raw.split()]
+        except ValueError:
+            self.fail(f"{what}: <{tag}> expected numbers, found {raw!r}")
+        if n is not None and len(vals) != n:
+            self.fail(f"{what}: <{tag}> expected {n} numbers, found {len(vals)} ({raw!r})")
+        if not all(math.isfinite(v) for v in vals):
+            self.fail(f"{what}: <{tag}> expected finite numbers, found {raw!r}")
+        return vals
+
+
+def transform_function(rd: Reader, axis_elem: ET.Element, what: str):
+    """The transform function of a TransformAxis: (kind, f, slope) with kind constant, linear or spline."""
+    fun = None
+    for child in axis_elem:
+        if child.tag in ("coordinates", "axis"):
+            continue
+        fun = child
+        break
+    if fun is None:
+        return "constant", (lambda q: 0.0), 0.0
+    if fun.tag == "function":  # OpenSim 3 wraps the function in <function>
+        inner = list(fun)
+        if not inner:
+            return "constant", (lambda q: 0.0), 0.0
+        fun = inner[0]
+    return parse_function(rd, fun, what)
+
+
+def parse_function(rd: Reader, fun: ET.Element, what: str):
+    tag = fun.tag
+    if tag == "Constant":
+        v = rd.numbers(fun, "value", what, 1)[0]
+        return "constant", (lambda q, v=v: v), 0.0
+    if tag == "LinearFunction":
+        a, b = rd.numbers(fun, "coefficients", what, 2)
+        if b != 0.0:
+            rd.fail(f"{what}: LinearFunction with an offset ({b:g}) is not supported; expected coefficients 'a 0'")
+        return "linear", (lambda q, a=a: a * q), a
+    if tag == "MultiplierFunction":
+        scale = rd.numbers(fun, "scale", what, 1)[0]
+        inner = fun.find("function")
+        inner = list(inner)[0] if inner is not None and len(inner) else None
+        if inner is None:
+            rd.fail(f"{what}: MultiplierFunction without a function")
+        kind, f, slope = parse_function(rd, inner, what)
+        return kind, (lambda q, f=f, s=scale: s * f(q)), slope * scale
+    if tag in ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction"):
+        x = np.array(rd.numbers(fun, "x", what))
+        y = np.array(rd.numbers(fun, "y", what))
+        if x.size != y.size or x.size < 2 or np.any(np.diff(x) <= 0):
+            rd.fail(f"{what}: {tag} expected increasing x and as many y values")
+        f = (lambda q, x=x, y=y: float(np.interp(q, x, y))) if tag == "PiecewiseLinearFunction" else fmm_spline(x, y)
+        return "spline", f, float("nan")
+    rd.fail(f"{what}: transform function {tag} is not supported; expected Constant, LinearFunction, "
+            "MultiplierFunction or a spline")
+
+
+def fmm_spline(x: np.ndarray, y: np.ndarray):
+    """The cubic spline of SIMM and OpenSim's SimmSpline (Forsythe, Malcolm and Moler 1977: end
+    third derivatives from the cubics through the first and last four points)."""
+    n = x.size
+    if n < 3:
+        return lambda q: float(np.interp(q, x, y))
+    d = np.diff(x)
+    b = np.empty(n)
+    c = np.zeros(n)
+    b[0], b[-1] = -d[0], -d[-1]
+    slopes = np.diff(y) / d
+    b[1:-1] = 2 * (d[:-1] + d[1:])
+    c[1:-1] = slopes[1:] - slopes[:-1]
+    if n > 3:
+        c0 = c[2] / (x[3] - x[1]) - c[1] / (x[2] - x[0])
+        cn = c[-2] / (x[-1] - x[-3]) - c[-3] / (x[-2] - x[-4])
+        c[0] = c0 * d[0] ** 2 / (x[3] - x[0])
+        c[-1] = -cn * d[-1] ** 2 / (x[-1] - x[-4])
+    dd = np.append(d, d[-1])
+    for i in range(1, n):
+        t = dd[i - 1] / b[i - 1]
+        b[i] -= t * dd[i - 1]
+        c[i] -= t * c[i - 1]
+    sigma = np.empty(n)
+    sigma[-1] = c[-1] / b[-1]
+    for i in range(n - 2, -1, -1):
+        sigma[i] = (c[i] - dd[i] * sigma[i + 1]) / b[i]
+    bb = np.empty(n)
+    bb[:-1] = slopes - d * (sigma[1:] + 2 * sigma[:-1])
+    bb[-1] = slopes[-1] + d[-1] * (sigma[-2] + 2 * sigma[-1])
+    cc = 3 * sigma
+    ddd = np.append((sigma[1:] - sigma[:-1]) / d, (sigma[-1] - sigma[-2]) / d[-1])
+
+    def f(q: float) -> float:
+        i = int(np.clip(np.searchsorted(x, q, side="right") - 1, 0, n - 1))
+        h = q - x[i]
+        return float(y[i] + h * (bb[i] + h * (cc[i] + h * ddd[i])))
+
+    return f
+
+
+def rotation(ori) -> np.ndarray:
+    """OpenSim's body-fixed X-Y-Z orientation (rad) as a rotation matrix."""
+    return Rotation.from_euler("XYZ", ori).as_matrix()
+
+
+def parse(path: Path):
+    rd = Reader(path)
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise DataFormatError(path, f"malformed XML ({exc}); expected an OpenSim model (.osim)",
+                              line=exc.position[0]) from None
+    except OSError as exc:
+        raise DataFormatError(path, f"cannot read file ({exc.strerror})") from None
+    model = root if root.tag == "Model" else root.find("Model")
+    if model is None:
+        rd.fail(f"expected an <OpenSimDocument> with a <Model>, found <{root.tag}>")
+    bodyset = model.find("BodySet/objects")
+    if bodyset is None:
+        rd.fail("expected a <BodySet> with <objects>")
+    bodies, joints = {}, []
+    for b in bodyset.findall("Body"):
+        name = b.get("name", "")
+        what = f"body {name}"
+        mass = rd.numbers(b, "mass", what, 1)[0]
+        if mass < 0:
+            rd.fail(f"{what}: expected a non-negative mass, found {mass:g}")
+        com = rd.numbers(b, "mass_center", what, 3, default="0 0 0")
+        if b.find("inertia") is not None:  # OpenSim 4: Ixx Iyy Izz Ixy Ixz Iyz
+            inertia = rd.numbers(b, "inertia", what, 6)
+        else:
+            inertia = [rd.numbers(b, f"inertia_{k}", what, 1, default="0")[0] for k in ("xx", "yy", "zz", "xy", "xz", "yz")]
+        bodies[name] = {"mass": mass, "mass_center": com, "inertia": inertia}
+        holder = b.find("Joint")  # OpenSim 3: the joint to the parent lives in the child body
+        if holder is not None and len(holder):
+            joints.append((list(holder)[0], name))
+    jointset = model.find("JointSet/objects")
+    if jointset is not None:
+        joints += [(j, None) for j in jointset]
+    return rd, model, bodies, joints
+
+
+def frame_v4(rd: Reader, joint: ET.Element, socket: str, what: str):
+    """(body, translation, orientation) of a joint's parent or child frame in an OpenSim 4 file."""
+    ref = rd.text(joint, f"socket_{socket}_frame", what, default="") or rd.text(
+        joint, f"socket_{socket}_frame_connectee_name", what, default="")
+    if not ref:
+        rd.fail(f"{what}: expected <socket_{socket}_frame>")
+    for frame in joint.findall("frames/PhysicalOffsetFrame"):
+        if frame.get("name") == ref:
+            parent = rd.text(frame, "socket_parent", what, default="") or rd.text(
+                frame, "socket_parent_connectee_name", what, default="")
+            return (parent.rstrip("/").split("/")[-1], rd.numbers(frame, "translation", what, 3, default="0 0 0"),
+                    rd.numbers(frame, "orientation", what, 3, default="0 0 0"))
+    return ref.rstrip("/").split("/")[-1], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+
+
+def joint_frames(rd: Reader, joint: ET.Element, owner: str | None, what: str):
+    if owner is not None:  # OpenSim 3
+        parent = rd.text(joint, "parent_body", what)
+        return (parent, rd.numbers(joint, "location_in_parent", what, 3, default="0 0 0"),
+                rd.numbers(joint, "orientation_in_parent", what, 3, default="0 0 0"),
+                owner, rd.numbers(joint, "location", what, 3, default="0 0 0"),
+                rd.numbers(joint, "orientation", what, 3, default="0 0 0"))
+    parent, pt, po = frame_v4(rd, joint, "parent", what)
+    child, ct, co = frame_v4(rd, joint, "child", what)
+    return parent, pt, po, child, ct, co
+
+
+def coordinates(rd: Reader, joint: ET.Element, what: str) -> dict[str, dict]:
+    out = {}
+    for c in joint.findall("CoordinateSet/objects/Coordinate") + joint.findall("coordinates/Coordinate"):
+        name = c.get("name", "")
+        cw = f"{what}, coordinate {name}"
+        out[name] = {"range": rd.numbers(c, "range", cw, 2),
+                     "default": rd.numbers(c, "default_value", cw, 1, default="0")[0],
+                     "translational": rd.text(c, "motion_type", cw, default="rotational") == "translational"}
+    return out
+
+
+def transform_axes(rd: Reader, joint: ET.Element, jtype: str, coords: dict, what: str):
+    """(rotations, translations): lists of (coordinate or None, axis, kind, f, slope)."""
+    if jtype == "WeldJoint":
+        return [], []
+    if jtype == "PinJoint":
+        if len(coords) != 1:
+            rd.fail(f"{what}: expected one coordinate, found {len(coords)}")
+        return [(next(iter(coords)), np.array(_Z), "linear", (lambda q: q), 1.0)], []
+    rot, trans = [], []
+    st = joint.find("SpatialTransform")
+    if st is None:
+        rd.fail(f"{what}: CustomJoint without a <SpatialTransform>")
+    for ax in st.findall("TransformAxis"):
+        axname = ax.get("name", "")
+        aw = f"{what}, {axname}"
+        names = rd.text(ax, "coordinates", aw, default="").split()
+        axis = np.array(rd.numbers(ax, "axis", aw, 3))
+        norm = float(np.linalg.norm(axis))
+        if norm == 0.0:
+            rd.fail(f"{aw}: expected a non-zero axis")
+        kind, f, slope = transform_function(rd, ax, aw)
+        if len(names) > 1:
+            rd.fail(f"{aw}: a function of several coordinates ({', '.join(names)}) is not supported")
+        name = names[0] if names else None
+        if name is not None and name not in coords:
+            rd.fail(f"{aw}: coordinate {name!r} is not one of the joint's ({', '.join(coords)})")
+        if name is None or kind == "constant":
+            kind, slope, name = "constant", 0.0, None
+        if abs(norm - 1.0) > 1e-6:  # keep the file's digits when it is a unit vector already
+            axis = axis / norm
+        entry = (name, axis, kind, f, slope)
+        (rot if axname.startswith("rotation") else trans).append(entry)
+    return rot, trans
