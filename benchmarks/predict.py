@@ -28,15 +28,15 @@ CANDIDATES = 16
 def sims_per_second(name: str, cfg: PredictConfig) -> dict:
     run = PredictionRun(cfg, Path("unused"))
     rng = np.random.default_rng(0)
-    tasks = [(cfg.scenario, run.to_physical(run.x0() + 0.05 * rng.standard_normal(run.space.size)), 0.0)
-             for _ in range(CANDIDATES)]
+    tasks = [(run.to_physical(run.x0() + 0.05 * rng.standard_normal(run.space.size)), 0.0) for _ in range(CANDIDATES)]
+    setup = E.ContextSetup(cfg.scenario)
     t_start = time.perf_counter()
     ex = make_executor(name, workers=2)
     start_s = time.perf_counter() - t_start
     try:
-        ex.map(E.evaluate_task, tasks[:2])  # workers build their simulator once
+        ex.map(E.evaluate_task, tasks[:2], setup=setup)  # workers build their simulator once
         t0 = time.perf_counter()
-        out = ex.map(E.evaluate_task, tasks)
+        out = ex.map(E.evaluate_task, tasks, setup=setup)
         wall = time.perf_counter() - t0
     finally:
         ex.close()

@@ -49,14 +49,15 @@ def scenario(braced: bool) -> E.ScenarioConfig:
 def main() -> None:
     rng = np.random.default_rng(18)
     scenarios = [scenario(True), scenario(False)]
+    contexts = [E.Context(c) for c in scenarios]
     lo, hi = scenarios[0].space.bounds()
     samples, outcomes = [], {}
     t0 = time.perf_counter()
     base = None
     for k in range(SIMULATIONS):
-        cfg = scenarios[(k // 500) % 2]
+        ctx = contexts[(k // 500) % 2]
         vector = lo + rng.uniform(0.3, 0.7, lo.size) * (hi - lo)
-        out = E.evaluate_task((cfg, vector, float(rng.uniform(-0.02, 0.02))))
+        out = E.evaluate_task(ctx, (vector, float(rng.uniform(-0.02, 0.02))))
         outcomes[out["failure"] or "walked"] = outcomes.get(out["failure"] or "walked", 0) + 1
         if k + 1 == WARM_UP:
             gc.collect()

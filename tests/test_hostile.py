@@ -198,7 +198,7 @@ def test_a_read_only_run_directory_fails_before_any_simulation(run, capsys, monk
         return real(*args, dir=dir, **kw)
 
     monkeypatch.setattr(rundir.tempfile, "mkstemp", refuse)
-    monkeypatch.setattr(E, "evaluate_task", lambda task: pytest.fail("simulated before checking the directory"))
+    monkeypatch.setattr(E, "evaluate_task", lambda ctx, task: pytest.fail("simulated before checking the directory"))
     _error(["robustness", str(run), "--executor", "serial", "--n", "3"], capsys,
            "run directory is not writable (Permission denied)")
     _error(["report", str(run), "--no-video"], capsys, "run directory is not writable")

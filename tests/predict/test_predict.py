@@ -82,11 +82,18 @@ def test_backends_give_identical_results(zero_policy):
     cfg = _cfg(zero_policy)
     rng = np.random.default_rng(0)
     run = PredictionRun(cfg, "unused")
-    tasks = [(cfg.scenario, run.to_physical(rng.uniform(0, 1, run.space.size)), 0.0) for _ in range(4)]
-    serial = SerialExecutor().map(E.evaluate_task, tasks)
+    tasks = [(run.to_physical(rng.uniform(0, 1, run.space.size)), 0.0) for _ in range(4)]
+    setup = E.ContextSetup(cfg.scenario)
+    serial = SerialExecutor().map(E.evaluate_task, tasks, setup=setup)
     pool = PoolExecutor(2)
     try:
-        pooled = pool.map(E.evaluate_task, tasks)
+        pooled = pool.map(E.evaluate_task, tasks, setup=setup)
+        # another scenario rebuilds the workers' state; the first one's again gives the same results
+        other = E.ContextSetup(E.ScenarioConfig(policy=zero_policy, objective=O.ObjectiveConfig(cycles=1, scored_cycles=1)))
+        # (a walk of 2 cycles scored against 1: another failure term)
+        assert [r["objective"] for r in pool.map(E.evaluate_task, tasks[:2], setup=other)] != [
+            r["objective"] for r in pooled[:2]]
+        assert pool.map(E.evaluate_task, tasks, setup=setup) == pooled
     finally:
         pool.close()
     assert serial == pooled
@@ -99,10 +106,11 @@ def test_ray_backend_matches_serial(zero_policy):
 
     cfg = _cfg(zero_policy)
     run = PredictionRun(cfg, "unused")
-    tasks = [(cfg.scenario, run.to_physical(np.full(run.space.size, x)), 0.0) for x in (0.2, 0.5)]
+    tasks = [(run.to_physical(np.full(run.space.size, x)), 0.0) for x in (0.2, 0.5)]
+    setup = E.ContextSetup(cfg.scenario)
     ray_ex = RayExecutor(workers=2)
     try:
-        assert ray_ex.map(E.evaluate_task, tasks) == SerialExecutor().map(E.evaluate_task, tasks)
+        assert ray_ex.map(E.evaluate_task, tasks, setup=setup) == SerialExecutor().map(E.evaluate_task, tasks, setup=setup)
     finally:
         ray_ex.close()
 

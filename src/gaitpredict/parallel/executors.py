@@ -1,8 +1,12 @@
 """Executors map a picklable function over tasks and return results in task order.
 
-Workers receive configs and parameter vectors (the tasks), build their simulator once (the task
-function caches it per process), and return plain dicts. The same tasks give the same results on
-every backend, because each simulation is deterministic and results keep task order.
+``map(fn, tasks, setup=...)``: every worker builds its state once by calling ``setup`` (a
+picklable, comparable callable: the prediction's simulator, reference and policy) and then calls
+``fn(state, task)`` for each task it gets; a later map with an equal setup reuses the workers'
+state, one with another setup rebuilds it (the pool's processes through their initialiser, Ray's
+actors anew). Tasks are parameter vectors and start phases; results are plain dicts. The same
+tasks give the same results on every backend, because each simulation is deterministic and
+results keep task order.
 """
 
 from __future__ import annotations
@@ -38,24 +42,54 @@ class SerialExecutor:
     name = "serial"
     workers = 1
 
-    def map(self, fn: Callable, tasks: Sequence) -> list:
-        return [fn(t) for t in tasks]
+    def __init__(self):
+        self._setup, self._state = None, None
+
+    def map(self, fn: Callable, tasks: Sequence, *, setup: Callable | None = None) -> list:
+        if setup is None:
+            return [fn(t) for t in tasks]
+        if setup != self._setup:
+            self._setup, self._state = setup, setup()
+        return [fn(self._state, t) for t in tasks]
 
     def close(self) -> None:
-        pass
+        self._setup = self._state = None
+
+
+#: A pool worker's state, built by its initialiser (``_init_worker``) from the pool's setup.
+_worker_state = None
+
+
+def _init_worker(setup: Callable | None) -> None:
+    global _worker_state
+    _worker_state = setup() if setup is not None else None
+
+
+def _call_with_state(job: tuple) -> object:
+    fn, task = job
+    return fn(_worker_state, task)
 
 
 class PoolExecutor:
-    """A local process pool (default: one worker per core)."""
+    """A local process pool (default: one worker per core); a new setup starts new processes."""
 
     name = "pool"
 
     def __init__(self, workers: int = 0):
         self.workers = local_workers(workers)
-        self._pool = mp.get_context("spawn").Pool(self.workers)
+        self._setup = None
+        self._pool = self._start(None)
 
-    def map(self, fn: Callable, tasks: Sequence) -> list:
-        return self._pool.map(fn, tasks, chunksize=1)
+    def _start(self, setup: Callable | None):
+        return mp.get_context("spawn").Pool(self.workers, initializer=_init_worker, initargs=(setup,))
+
+    def map(self, fn: Callable, tasks: Sequence, *, setup: Callable | None = None) -> list:
+        if setup is None:
+            return self._pool.map(fn, tasks, chunksize=1)
+        if setup != self._setup:
+            self.close()
+            self._setup, self._pool = setup, self._start(setup)
+        return self._pool.map(_call_with_state, [(fn, t) for t in tasks], chunksize=1)
 
     def close(self) -> None:
         self._pool.close()
@@ -95,14 +129,25 @@ class RayExecutor:
                 _on_exit(self.close)
         self.workers = int(ray.cluster_resources().get("CPU", 1))
         self._remote = {}
+        self._setup, self._actors = None, []
 
-    def map(self, fn: Callable, tasks: Sequence) -> list:
-        remote = self._remote.get(fn)
-        if remote is None:
-            remote = self._remote[fn] = self.ray.remote(fn)
-        return self.ray.get([remote.remote(t) for t in tasks])
+    def map(self, fn: Callable, tasks: Sequence, *, setup: Callable | None = None) -> list:
+        if setup is None:
+            remote = self._remote.get(fn)
+            if remote is None:
+                remote = self._remote[fn] = self.ray.remote(fn)
+            return self.ray.get([remote.remote(t) for t in tasks])
+        if setup != self._setup:  # one actor per CPU holds the state; tasks spread over them
+            for actor in self._actors:
+                self.ray.kill(actor)
+            worker = self.ray.remote(_StatefulWorker)
+            self._setup, self._actors = setup, [worker.remote(setup) for _ in range(max(self.workers, 1))]
+        from ray.util import ActorPool
+
+        return list(ActorPool(self._actors).map(lambda actor, t: actor.run.remote(fn, t), list(tasks)))
 
     def close(self) -> None:
+        self._setup, self._actors = None, []
         if self.ray.is_initialized():
             self.ray.shutdown()
         if self._reaper is not None:  # it sweeps what the shutdown left, then ends
@@ -112,6 +157,16 @@ class RayExecutor:
                 reaper.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 pass
+
+
+class _StatefulWorker:
+    """A Ray actor holding one setup's state (``RayExecutor.map`` with a setup)."""
+
+    def __init__(self, setup: Callable):
+        self.state = setup()
+
+    def run(self, fn: Callable, task) -> object:
+        return fn(self.state, task)
 
 
 def _probe(address: str) -> None:

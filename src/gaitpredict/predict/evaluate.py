@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from gaitpredict import config as config_util
 from gaitpredict.config import Rule, between, checked, one_of
 from gaitpredict.curves.curveset import CurveSet, default_library
 from gaitpredict.curves.modification import ModificationSpace, clip_offsets, stiff_knee
@@ -124,16 +122,15 @@ class Context:
                             policy=self.policy)
 
 
-_CONTEXTS: dict[str, Context] = {}
+@dataclass(frozen=True)
+class ContextSetup:
+    """What builds a worker's ``Context`` (an executor's ``setup``): equal for equal scenarios, so
+    the workers of a search keep their simulator for its robustness runs."""
 
+    cfg: ScenarioConfig
 
-def context(cfg: ScenarioConfig) -> Context:
-    key = json.dumps(config_util.to_dict(cfg), sort_keys=True)
-    ctx = _CONTEXTS.get(key)
-    if ctx is None:
-        _CONTEXTS.clear()
-        ctx = _CONTEXTS[key] = Context(cfg)
-    return ctx
+    def __call__(self) -> Context:
+        return Context(self.cfg)
 
 
 def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
@@ -147,13 +144,14 @@ def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
             "constraints_met": bool(r.cycle_bounds()) and all(terms[k] == 0.0 for k in keys)}
 
 
-def evaluate_task(task: tuple) -> dict:
-    """Worker entry point: ``(scenario_config, vector, phase_offset[, keep_cycle])`` -> summary dict.
+def evaluate_task(ctx: Context, task: tuple) -> dict:
+    """Worker entry point (``executor.map(evaluate_task, tasks, setup=ContextSetup(cfg))``):
+    ``(vector, phase_offset[, keep_cycle])`` -> summary dict of ``ctx``'s scenario.
 
     With ``keep_cycle`` (0-based), the summary also holds that gait cycle's coordinates (101 x 29)."""
-    cfg, vector, offset = task[:3]
-    keep = task[3] if len(task) > 3 else None
-    ctx = context(cfg)
+    vector, offset = task[:2]
+    keep = task[2] if len(task) > 2 else None
+    cfg = ctx.cfg
     try:
         r = ctx.simulate(np.asarray(vector, dtype=float), offset)
     except (ValueError, FloatingPointError) as exc:  # a numerically broken candidate scores as a failure

@@ -34,8 +34,8 @@ def robustness(run_dir: Path, executor, *, n: int = 100, jitter: float = 0.02, s
     offsets = np.random.default_rng(np.random.SeedSequence([seed, 7])).uniform(-jitter, jitter, n)
     # Keep the Figure-1 cycle (the 13th, or the last of a shorter walk) of every run.
     keep = min(FIGURE_CYCLE, cfg.scenario.objective.cycles - 1)
-    tasks = [(cfg.scenario, vector, float(o), keep) for o in offsets]
-    results = executor.map(E.evaluate_task, tasks)
+    tasks = [(vector, float(o), keep) for o in offsets]
+    results = executor.map(E.evaluate_task, tasks, setup=E.ContextSetup(cfg.scenario))
     cycles = np.array([r["cycle"] if r["success"] and r.get("cycle") is not None else np.full((101, 29), np.nan)
                        for r in results])
     save_npz(run_dir / "robustness_cycles.npz", cycles=cycles, offsets=offsets,

@@ -157,8 +157,8 @@ class PredictionRun:
     # evaluation ------------------------------------------------------------------------------
     def evaluate(self, executor, xs: list[np.ndarray]) -> list[dict]:
         """Score candidates: one task per (candidate, start phase); the mean over phases."""
-        tasks = [(self.cfg.scenario, self.to_physical(x), float(o)) for x in xs for o in self.offsets]
-        out = executor.map(E.evaluate_task, tasks)
+        tasks = [(self.to_physical(x), float(o)) for x in xs for o in self.offsets]
+        out = executor.map(E.evaluate_task, tasks, setup=E.ContextSetup(self.cfg.scenario))
         k = len(self.offsets)
         results = []
         for i in range(len(xs)):
@@ -334,7 +334,7 @@ class PredictionRun:
         again = self.evaluate(SerialExecutor(), [st.best_x])[0]
         reproduced = again["objective"] == st.best_objective
         scen = self.cfg.scenario
-        ctx = E.context(scen)
+        ctx = E.Context(scen)
         curves = ctx.space.apply(ctx.reference, vector, name="prediction")
         with atomic_path(self.run_dir / "best_curves.npz") as tmp:
             curves.save(tmp)
