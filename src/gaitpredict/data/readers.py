@@ -7,6 +7,9 @@ and take what OpenSim's tools write: OpenSim 4 full-path state columns
 the gait2392 / gait2354 / Hamner / Rajagopal coordinate sets (docs/data.md has the table), and a
 header ``nRows`` one off from the body (OpenSim's own tutorial file ``crouch1.mot``). What a reader
 drops, flips or forgives is said in ``ClipInfo.notes``.
+
+(About 400 lines: the readers share one column planner, row parser and finishing step, which stay
+private to this module.)
 """
 
 from __future__ import annotations

@@ -10,6 +10,10 @@ generators' states as JSON text, and each environment's episode so far as its st
 generator state) and its actions: ``resume`` rebuilds the environments by replaying those actions
 and checks they reach the saved observations, so a killed and resumed run reproduces an unbroken
 one bit for bit, losing at most the iteration it was killed in.
+
+(About 400 lines: the training loop, its checkpoints and the resume that replays them are one
+mechanism and are kept together; the networks and the update's arithmetic are in ``networks``,
+sample collection in ``collect``, the run-directory plumbing in ``rundir``.)
 """
 
 from __future__ import annotations

@@ -11,6 +11,9 @@ pycma samples from) and the best candidate, and a JSON record. CMA-ES is determi
 seed and what it was told, so ``resume`` rebuilds pycma's state by replaying the recorded
 generations through ask and tell (no simulation), checks each generation's candidates against
 their digest, and continues: a killed run ends where an unbroken one ends.
+
+(About 400 lines: the search loop, its state file and the replay that resumes it are one
+mechanism and are kept together; the run-directory plumbing is ``rundir``'s.)
 """
 
 from __future__ import annotations
