@@ -82,10 +82,10 @@ class PredictConfig:
 
 
 FULL = dict(max_minutes=90.0, restarts="ipop", max_restarts=6)
-#: What ``--resume RUN --set`` may change: when to stop and where to evaluate, never the problem.
 #: The columns of ``generations.csv``, one row per generation.
 GENERATIONS = ["generation", "restart", "evaluations", "best_objective", "gen_best", "gen_median", "success_rate",
                "best_failure", "best_constraints", "gen_best_failure_term", "gen_best_constraints", "wall_s"]
+#: What ``--resume RUN --set`` may change: when to stop and where to evaluate, never the problem.
 RESUMABLE = ("max_generations", "max_minutes", "target_objective", "max_restarts", "executor", "workers",
              "ray_address")
 
