@@ -204,7 +204,7 @@ def test_every_key_of_the_schema_is_documented():
 def _sections():
     from gaitpredict.scenarios import schema
 
-    return (schema.Objective, schema.Constraint, schema.Heading, schema.Speed, schema.GrfSymmetry, schema.Effort,
+    return (schema.Objective, schema.Constraint, schema.Heading, schema.Speed, schema.GrfSymmetry, schema.Secondary,
             schema.Flight, schema.GrfPeak, schema.Search, schema.SearchCoordinate)
 
 
@@ -247,9 +247,13 @@ def test_list_and_show_on_the_command_line(capsys):
 def test_optional_terms_enter_the_objective_with_their_weights():
     s = files.load("added_mass_right_shank_2kg", ["objective.grf_peak.weight=2", "objective.flight.weight=3",
                                                   "objective.grf_symmetry.weight=0.5", "condition.speed_m_s=1.2"])[0]
-    terms = {t.name: t for t in compile_scenario(s).scenario.objective.terms}
-    assert {k: terms[k].weight for k in ("grf_peak", "flight", "grf_symmetry", "speed", "effort")} == {
-        "grf_peak": 2.0, "flight": 3.0, "grf_symmetry": 0.5, "speed": 10.0, "effort": 0.001}
+    objective = compile_scenario(s).scenario.objective
+    terms = {t.name: t for t in objective.terms}
+    assert {k: terms[k].weight for k in ("grf_peak", "flight", "grf_symmetry", "speed")} == {
+        "grf_peak": 2.0, "flight": 3.0, "grf_symmetry": 0.5, "speed": 10.0}
+    # effort ranks the feasible gaits: a secondary term, not a penalty
+    assert "effort" not in terms and [(t.name, t.weight) for t in objective.secondary] == [("effort", 0.001)]
+    assert objective.ranks_feasible
     # the body weight the GRF peak is scored against includes the added 2 kg
     assert dict(terms["grf_peak"].params)["body_weight_n"] == pytest.approx((62.0 + 2.0) * 9.81, rel=0.02)
     assert dict(terms["speed"].params)["target_m_s"] == 1.2

@@ -71,6 +71,10 @@ def cmd_predict(args) -> int:
         ex.close()
     print(f"best objective {pred['objective']:.4f} (re-simulated: {pred['objective_reevaluated']:.4f}); "
           f"cycles walked {pred['cycles_completed']} of {pred['cycles_target']}")
+    if pred["secondary_weights"]:
+        print("  secondary criterion: " + ("no feasible candidate" if pred["secondary"] is None else f"{pred['secondary']:.4g} ("
+              + ", ".join(f"{k} {v:.4g}" for k, v in pred["secondary_terms"].items()) + ")"))
+    print(f"  search stopped: {pred['stop']} after {pred['generations']} generations")
     for c in pred["constraints"]:
         if c["mean_scored"] is None:
             print(f"  {c['description']}: not scored (no cycle completed)")

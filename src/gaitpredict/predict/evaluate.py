@@ -13,6 +13,7 @@ from gaitpredict.curves.modification import ModificationSpace, clip_offsets, sti
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
+from gaitpredict.predict.compensation import reference_cycle
 from gaitpredict.sim.condition import ConditionConfig, JointStop
 from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.rollout import Rollout
@@ -115,6 +116,8 @@ class Context:
         self.reference = held_reference(cfg)
         self.policy = load_policy(cfg.policy)
         self.space = cfg.space
+        #: The person's own reference cycle (before any device clips it): what ``preserve`` compares with.
+        self.reference_cycle = reference_cycle(load_reference(cfg.reference))
 
     def simulate(self, vector: np.ndarray, phase_offset: float = 0.0) -> Rollout:
         curves = self.space.apply(self.reference, vector)
@@ -133,12 +136,16 @@ class ContextSetup:
         return Context(self.cfg)
 
 
-def summarise(r: Rollout, cfg: ScenarioConfig) -> dict:
-    """The objective and its terms; the walk; each constraint's measure (mean over the scored
-    cycles) and whether all hold (a cycle completed and every constraint term 0)."""
+def summarise(r: Rollout, cfg: ScenarioConfig, reference: np.ndarray) -> dict:
+    """The objective and its terms; the secondary criterion and its terms (on a feasible walk, else
+    None and {}); the walk; each constraint's measure (mean over the scored cycles) and whether all
+    hold (a cycle completed and every constraint term 0). ``reference``: ``Context.reference_cycle``."""
     total, terms = O.score(r, cfg.objective)
     keys = [t.key for t in cfg.objective.constraints]
-    return {"objective": total, "terms": terms, "cycles": r.cycles_completed, "success": bool(r.success),
+    second, second_terms = O.secondary(r, cfg.objective, reference) if total == 0.0 and cfg.objective.secondary else (
+        None, {})
+    return {"objective": total, "terms": terms, "secondary": second, "secondary_terms": second_terms,
+            "cycles": r.cycles_completed, "success": bool(r.success),
             "failure": r.failure, "failure_time_s": float(r.failure_time_s),
             "constraints": O.constraint_measures(r, cfg.objective),
             "constraints_met": bool(r.cycle_bounds()) and all(terms[k] == 0.0 for k in keys)}
@@ -156,9 +163,10 @@ def evaluate_task(ctx: Context, task: tuple) -> dict:
         r = ctx.simulate(np.asarray(vector, dtype=float), offset)
     except (ValueError, FloatingPointError) as exc:  # a numerically broken candidate scores as a failure
         return {"objective": float(sum(t.weight for t in cfg.objective.terms if t.name == "failure")) * 1.001,
-                "terms": {}, "cycles": 0, "success": False, "failure": f"diverged ({exc})", "failure_time_s": 0.0,
+                "terms": {}, "secondary": None, "secondary_terms": {}, "cycles": 0, "success": False,
+                "failure": f"diverged ({exc})", "failure_time_s": 0.0,
                 "constraints": {t.key: None for t in cfg.objective.constraints}, "constraints_met": False}
-    out = summarise(r, cfg)
+    out = summarise(r, cfg, ctx.reference_cycle)
     if keep is not None:
         from gaitpredict.predict.compensation import cycle_coordinates
 

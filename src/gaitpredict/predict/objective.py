@@ -10,6 +10,11 @@ straight, ``speed`` asks for a walking speed, ``grf_symmetry`` for equal loading
 
 Every term sees the scenario's cycle counts: ``cycles`` (the walk) and ``last`` (the scored cycles,
 the last ones of the walk). New terms register in ``TERMS`` without touching the optimiser.
+
+The secondary criterion (``ObjectiveConfig.secondary``) ranks the feasible gaits (objective 0: they
+walk and meet every constraint) among themselves: ``preserve`` (how far the walk strays from the
+person's own reference on the coordinates nothing constrains) and ``effort``. The search ranks every
+feasible candidate before every infeasible one (``fitness``), so feasibility always comes first.
 """
 
 from __future__ import annotations
@@ -123,6 +128,20 @@ def grf_symmetry(r: Rollout, *, tolerance_pct: float = 5.0, last: int = 10) -> f
     return float(max(np.mean(asym) - tolerance_pct, 0.0))
 
 
+def preserve(r: Rollout, *, reference: np.ndarray, exclude: tuple[str, ...] = (), last: int = 10) -> float:
+    """RMS (deg), over the joint and pelvis angles not in ``exclude``, of the mean scored cycle
+    (in its direction of progression, time-normalised) against ``reference`` (101 x 29, the person's
+    reference cycle): the paper's "preserve the walking pattern". Infinite without a completed cycle."""
+    from gaitpredict.predict.compensation import cycle_coordinates
+
+    n = len(r.cycle_bounds())
+    if not n:
+        return float("inf")
+    mean = np.mean([cycle_coordinates(r, i) for i in range(max(n - last, 0), n)], axis=0)
+    cols = [j for j, name in enumerate(C.COORDINATES) if name in C.ANGLES and name not in exclude]
+    return float(np.degrees(np.sqrt(np.mean((mean[:, cols] - reference[:, cols]) ** 2))))
+
+
 def effort(r: Rollout) -> float:
     """Sum over the joints of the squared joint torque, integrated over time, per metre walked
     forward (N^2 m^2 s / m, in thousands): the usual criterion of predictive simulation."""
@@ -131,9 +150,12 @@ def effort(r: Rollout) -> float:
 
 
 TERMS = {"failure": failure, "constraint": constraint, "heading": heading, "speed": speed, "flight": flight,
-         "grf_peak": grf_peak, "grf_symmetry": grf_symmetry, "effort": effort}
-#: Parameters every term gets from the objective (the walk's and the scored cycles), not from its own.
-FROM_OBJECTIVE = ("cycles", "last")
+         "grf_peak": grf_peak, "grf_symmetry": grf_symmetry, "effort": effort, "preserve": preserve}
+#: The terms of the secondary criterion (``ObjectiveConfig.secondary``); ``preserve`` is only one.
+SECONDARY = ("preserve", "effort")
+#: Parameters every term gets from the objective (the walk's and the scored cycles; the reference
+#: cycle and the constrained coordinates, which ``preserve`` leaves out), not from its own.
+FROM_OBJECTIVE = ("cycles", "last", "reference", "exclude")
 #: Parameters that hold names, not numbers.
 _TEXT = {"coordinate": C.COORDINATES, "measure": MEASURES, "bound": ("at_most", "at_least")}
 
@@ -164,7 +186,7 @@ class Term:
             if key not in _TEXT and (isinstance(value, str) or not np.isfinite(value)):
                 raise ConfigError(f"objective term {self.name}: {key} expected a finite number, found {value!r}")
         missing = [p for p, v in inspect.signature(TERMS[self.name]).parameters.items()
-                   if v.default is inspect.Parameter.empty and p != "r" and p not in given]
+                   if v.default is inspect.Parameter.empty and p != "r" and p not in given and p not in FROM_OBJECTIVE]
         if missing:
             raise ConfigError(f"objective term {self.name}: missing parameter(s) {', '.join(missing)}")
 
@@ -189,6 +211,9 @@ class ObjectiveConfig:
     ))
     cycles: int = 15
     scored_cycles: int = 10
+    #: The secondary criterion: terms among ``SECONDARY`` (none: the search stops at the first
+    #: feasible candidate, as in the paper).
+    secondary: tuple[Term, ...] = ()
 
     def __post_init__(self):
         keys = [t.key for t in self.terms]
@@ -197,17 +222,33 @@ class ObjectiveConfig:
             raise ConfigError(f"objective: term(s) {', '.join(twice)} given twice")
         if "failure" not in keys:
             raise ConfigError("objective: the failure term is required (a prediction must walk)")
+        if "preserve" in keys:
+            raise ConfigError("objective: preserve ranks feasible gaits; it is a secondary term (objective.secondary)")
+        second = [t.name for t in self.secondary]
+        if any(n not in SECONDARY for n in second) or len(set(second)) < len(second):
+            raise ConfigError(f"objective.secondary: expected each of {', '.join(SECONDARY)} at most once, "
+                              f"found {', '.join(second)}")
+
+    @property
+    def ranks_feasible(self) -> bool:
+        """Whether a secondary criterion ranks the feasible candidates (a weight above 0)."""
+        return any(t.weight > 0 for t in self.secondary)
+
+    @property
+    def constrained(self) -> tuple[str, ...]:
+        """The coordinates a constraint holds (``preserve`` leaves them out)."""
+        return tuple(dict.fromkeys(dict(t.params)["coordinate"] for t in self.constraints))
 
     @property
     def constraints(self) -> tuple[Term, ...]:
         return tuple(t for t in self.terms if t.name == "constraint")
 
 
-def evaluate_term(r: Rollout, term: Term, cfg: ObjectiveConfig) -> float:
+def evaluate_term(r: Rollout, term: Term, cfg: ObjectiveConfig, reference: np.ndarray | None = None) -> float:
     fn = TERMS[term.name]
     accepted = inspect.signature(fn).parameters
-    counts = {k: v for k, v in (("cycles", cfg.cycles), ("last", cfg.scored_cycles)) if k in accepted}
-    return fn(r, **counts, **dict(term.params))
+    given = {"cycles": cfg.cycles, "last": cfg.scored_cycles, "reference": reference, "exclude": cfg.constrained}
+    return fn(r, **{k: v for k, v in given.items() if k in accepted}, **dict(term.params))
 
 
 def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:
@@ -215,6 +256,28 @@ def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:
     values = {t.key: evaluate_term(r, t, cfg) for t in cfg.terms}
     total = float(sum(t.weight * values[t.key] for t in cfg.terms))
     return total, values
+
+
+def secondary(r: Rollout, cfg: ObjectiveConfig, reference: np.ndarray) -> tuple[float, dict[str, float]]:
+    """The secondary criterion and each of its terms' unweighted values; ``reference``: the
+    person's reference cycle (101 x 29, ``compensation.reference_cycle``)."""
+    values = {t.key: evaluate_term(r, t, cfg, reference) for t in cfg.secondary}
+    return float(sum(t.weight * values[t.key] for t in cfg.secondary if t.weight)), values
+
+
+def fitness(objective: float, secondary_value: float, ranks_feasible: bool) -> float:
+    """What CMA-ES ranks: the objective; with a secondary criterion, a feasible candidate
+    (objective 0) scores s / (1 + s) - 1 in [-1, 0) for its secondary value s, so every feasible
+    candidate ranks before every infeasible one and the feasible ones by s (CMA-ES uses ranks only)."""
+    if not ranks_feasible or objective > 0.0:
+        return objective
+    s = secondary_value
+    return -1.0 if s <= 0.0 else (0.0 if not np.isfinite(s) else s / (1.0 + s) - 1.0)
+
+
+def secondary_of(fit: float) -> float | None:
+    """The secondary value of a feasible candidate's fitness (None for an infeasible one)."""
+    return None if fit >= 0.0 else (fit + 1.0) / -fit
 
 
 def constraint_measures(r: Rollout, cfg: ObjectiveConfig) -> dict[str, float | None]:

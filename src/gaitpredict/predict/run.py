@@ -50,7 +50,8 @@ from gaitpredict.sim import realism
 
 @checked(seed=at_least(0), sigma0=between(0.0, 1.0, low_open=True), popsize=zero_or(at_least(2)),
          max_generations=at_least(1), max_minutes=NON_NEGATIVE, restarts=one_of("none", "ipop", "bipop"),
-         max_restarts=NON_NEGATIVE, robust_phases=at_least(1), robust_jitter=between(0.0, 0.5),
+         max_restarts=NON_NEGATIVE, robust_phases=at_least(1), robust_jitter=between(0.0, 0.5), patience=at_least(1),
+         min_improvement=between(0.0, 1.0, high_open=True),
          executor=one_of("serial", "pool", "ray"), workers=NON_NEGATIVE)
 @dataclass(frozen=True)
 class PredictConfig:
@@ -72,6 +73,10 @@ class PredictConfig:
     #: "none", "ipop" (restart with doubled population) or "bipop" (alternate large and small populations).
     restarts: str = "none"
     max_restarts: int = 3
+    #: With a secondary criterion: stop once the best feasible candidate's secondary value has not
+    #: improved by ``min_improvement`` (relative) in ``patience`` generations (converged).
+    patience: int = 20
+    min_improvement: float = 0.01
     #: Beyond the paper: score each candidate over this many start phases spread within
     #: +-``robust_jitter`` (fraction of cycle) and take the mean objective. 1 = the paper's single phase.
     robust_phases: int = 1
@@ -84,10 +89,11 @@ class PredictConfig:
 FULL = dict(max_minutes=90.0, restarts="ipop", max_restarts=6)
 #: The columns of ``generations.csv``, one row per generation.
 GENERATIONS = ["generation", "restart", "evaluations", "best_objective", "gen_best", "gen_median", "success_rate",
-               "best_failure", "best_constraints", "gen_best_failure_term", "gen_best_constraints", "wall_s"]
+               "best_failure", "best_constraints", "gen_best_failure_term", "gen_best_constraints", "wall_s",
+               "best_secondary"]
 #: What ``--resume RUN --set`` may change: when to stop and where to evaluate, never the problem.
-RESUMABLE = ("max_generations", "max_minutes", "target_objective", "max_restarts", "executor", "workers",
-             "ray_address")
+RESUMABLE = ("max_generations", "max_minutes", "target_objective", "max_restarts", "patience", "min_improvement",
+             "executor", "workers", "ray_address")
 
 
 def problem_of(cfg: PredictConfig) -> str:
@@ -123,6 +129,10 @@ class SearchState:
     wall_s: float
     #: Every generation so far: (restart, population size, digest of the candidates, objectives).
     history: list = field(default_factory=list)
+    #: The generation of the best candidate's last real improvement (``PredictionRun.improves``).
+    improved_at: int = 0
+    #: Why the search stopped (set when it does).
+    stop: str = ""
 
 
 class PredictionRun:
@@ -133,6 +143,9 @@ class PredictionRun:
         self.space = cfg.scenario.space
         self.lo, self.hi = self.space.bounds()
         self.offsets = phase_offsets(cfg)
+        #: Whether a secondary criterion ranks the feasible candidates (the search then goes on after
+        #: the first feasible one, until it converges or its budget ends).
+        self.ranks = cfg.scenario.objective.ranks_feasible
 
     # vectors ---------------------------------------------------------------------------------
     def to_physical(self, x) -> np.ndarray:
@@ -159,7 +172,8 @@ class PredictionRun:
 
     # evaluation ------------------------------------------------------------------------------
     def evaluate(self, executor, xs: list[np.ndarray]) -> list[dict]:
-        """Score candidates: one task per (candidate, start phase); the mean over phases."""
+        """Score candidates: one task per (candidate, start phase); the means over phases of the
+        objective and (on a feasible candidate) the secondary criterion, and the ``fitness`` CMA-ES ranks."""
         tasks = [(self.to_physical(x), float(o)) for x in xs for o in self.offsets]
         out = executor.map(E.evaluate_task, tasks, setup=E.ContextSetup(self.cfg.scenario))
         k = len(self.offsets)
@@ -167,9 +181,19 @@ class PredictionRun:
         for i in range(len(xs)):
             part = out[i * k:(i + 1) * k]
             objective = float(np.mean([p["objective"] for p in part]))
-            results.append({"objective": objective, "phases": part, "success_rate": float(np.mean(
-                [p["success"] for p in part]))})
+            second = [p["secondary"] for p in part]
+            second = float(np.mean(second)) if objective == 0.0 and None not in second else None
+            results.append({"objective": objective, "secondary": second, "phases": part,
+                            "fitness": O.fitness(objective, second or 0.0, self.ranks),
+                            "success_rate": float(np.mean([p["success"] for p in part]))})
         return results
+
+    def improves(self, new: float, old: float) -> bool:
+        """Whether fitness ``new`` is a real improvement on ``old``: any, until a candidate is feasible;
+        then the secondary value lower by ``min_improvement`` (relative)."""
+        if not self.ranks or old >= 0.0:
+            return new < old
+        return O.secondary_of(new) < O.secondary_of(old) * (1.0 - self.cfg.min_improvement)
 
     # persistence -----------------------------------------------------------------------------
     @property
@@ -260,9 +284,8 @@ class PredictionRun:
                     if st.generation == len(replay) and resume:
                         self._replayed(st, saved)
                         resume = False
-                    if st.generation >= cfg.max_generations or st.best_objective <= cfg.target_objective:
-                        break
-                    if cfg.max_minutes and st.wall_s > 60.0 * cfg.max_minutes:
+                    st.stop = self._stop(st)
+                    if st.stop:
                         break
                 stop = st.es.stop()
                 if replaying:  # restarts as recorded (max_restarts may have changed since)
@@ -272,6 +295,8 @@ class PredictionRun:
                         st.es = self._new_es(restart, popsize)
                 elif stop:
                     if cfg.restarts == "none" or st.restart >= cfg.max_restarts:
+                        st.stop = f"CMA-ES converged ({', '.join(stop)})" + ("" if cfg.restarts == "none" else
+                                                                             ", no restart left")
                         break
                     st.restart += 1
                     base = st.es.popsize
@@ -286,7 +311,7 @@ class PredictionRun:
                     results = None
                 else:
                     results = self.evaluate(executor, xs)
-                    objs = [r["objective"] for r in results]
+                    objs = [r["fitness"] for r in results]
                 st.es.tell(xs, objs)
                 st.es.logger.add()
                 st.generation += 1
@@ -294,6 +319,8 @@ class PredictionRun:
                 st.history.append((st.restart, st.popsize, _digest(xs), list(objs)))
                 i = int(np.argmin(objs))
                 if objs[i] < st.best_objective:
+                    if self.improves(objs[i], st.best_objective):
+                        st.improved_at = st.generation
                     st.best_objective, st.best_x = objs[i], np.asarray(xs[i]).copy()
                     st.best_summary = results[i] if results else {}
                 if replaying:
@@ -306,7 +333,8 @@ class PredictionRun:
                     round(float(np.median(objs)), 6), round(success, 4),
                     round(best["terms"].get("failure", float("nan")), 6), round(self._constraints(best), 4),
                     round(gb["terms"].get("failure", float("nan")), 6), round(self._constraints(gb), 4),
-                    round(st.wall_s, 2)])
+                    round(st.wall_s, 2), "" if st.best_summary.get("secondary") is None else
+                    round(st.best_summary["secondary"], 6)])
                 self.save_state(st)
                 if bar is not None:
                     bar.update(1)
@@ -317,6 +345,21 @@ class PredictionRun:
             if bar is not None:
                 bar.close()
         return st
+
+    def _stop(self, st: SearchState) -> str:
+        """Why the search stops before its next generation ("" when it goes on)."""
+        cfg = self.cfg
+        if st.generation >= cfg.max_generations:
+            return f"generation budget ({cfg.max_generations})"
+        if cfg.max_minutes and st.wall_s > 60.0 * cfg.max_minutes:
+            return f"time budget ({cfg.max_minutes:g} min)"
+        if self.ranks:
+            if st.best_objective < 0.0 and st.generation - st.improved_at >= cfg.patience:
+                return (f"converged: the secondary criterion improved by less than {100 * cfg.min_improvement:g} % "
+                        f"in {cfg.patience} generations")
+        elif st.best_objective <= cfg.target_objective:
+            return "target objective reached"
+        return ""
 
     def _constraints(self, summary: dict) -> float:
         """The summed constraint terms of a candidate's summary (deg or m beyond the limits)."""
@@ -335,7 +378,7 @@ class PredictionRun:
         """Re-simulate the best candidate here, check it reproduces, save the prediction."""
         vector = self.to_physical(st.best_x)
         again = self.evaluate(SerialExecutor(), [st.best_x])[0]
-        reproduced = again["objective"] == st.best_objective
+        reproduced = again["fitness"] == st.best_objective
         scen = self.cfg.scenario
         ctx = E.Context(scen)
         curves = ctx.space.apply(ctx.reference, vector, name="prediction")
@@ -351,11 +394,16 @@ class PredictionRun:
         write_csv(self.run_dir / "prediction.csv", rollout.time_s, coords)
         ref_q = ctx.reference.targets(rollout.start_phase + rollout.time_s / rollout.period_s)
         write_mot(self.run_dir / "reference.mot", rollout.time_s, ref_q, name=f"gaitpredict reference {ctx.reference.name}")
-        objective, final = scen.objective, E.summarise(rollout, scen)
+        objective, final = scen.objective, E.summarise(rollout, scen, ctx.reference_cycle)
+        best = st.best_summary
         pred = {
             "scenario": scen.name, "title": scen.title,
-            "objective": st.best_objective, "objective_reevaluated": again["objective"], "reproduced": reproduced,
-            "terms": st.best_summary["phases"][0]["terms"], "generations": st.generation,
+            "objective": best.get("objective", st.best_objective), "objective_reevaluated": again["objective"],
+            "fitness": st.best_objective, "reproduced": reproduced, "stop": st.stop,
+            "secondary": best.get("secondary"), "secondary_reevaluated": again["secondary"],
+            "secondary_terms": best["phases"][0].get("secondary_terms", {}),
+            "secondary_weights": {t.key: t.weight for t in objective.secondary},
+            "terms": best["phases"][0]["terms"], "generations": st.generation,
             "evaluations": st.evaluations, "search_wall_s": round(st.wall_s, 1), "restarts": st.restart,
             "parameters": self.space.size, "labels": self.space.labels(), "vector": vector.tolist(),
             "cycles_completed": rollout.cycles_completed, "success": rollout.success,
@@ -373,7 +421,7 @@ class PredictionRun:
         }
         write_json(self.run_dir / "prediction.json", pred)
         if not reproduced:
-            raise GaitError(f"{self.run_dir}: best candidate re-simulated to objective {again['objective']!r}, "
+            raise GaitError(f"{self.run_dir}: best candidate re-simulated to fitness {again['fitness']!r}, "
                             f"stored {st.best_objective!r}: the simulation is not deterministic")
         return pred
 

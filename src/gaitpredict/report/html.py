@@ -147,7 +147,12 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
                                          f"+-{100 * rob['jitter']:.0f} %); every constraint held in "
                                          f"{rob['constraints_held']}") if rob else "not run"},
         {"item": "robust objective phases", "value": cfg.robust_phases},
+        *({"item": "secondary criterion (" + ", ".join(f"{w:g} x {k}" for k, w in pred["secondary_weights"].items())
+                   + ")", "value": "no feasible candidate" if pred["secondary"] is None else
+           f"{pred['secondary']:.4g} (" + ", ".join(f"{k} {v:.4g}" for k, v in pred["secondary_terms"].items()) + ")"}
+          for _ in [0] if pred.get("secondary_weights")),
         {"item": "generations / evaluations", "value": f"{pred['generations']} / {pred['evaluations']}"},
+        {"item": "search stopped", "value": pred.get("stop") or "?"},
         {"item": "search time", "value": f"{pred['search_wall_s']:.0f} s"},
         {"item": "seed", "value": cfg.seed},
         {"item": "git", "value": info.get("git", "?")},

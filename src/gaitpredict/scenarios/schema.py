@@ -86,12 +86,17 @@ class GrfSymmetry:
     tolerance_pct: float = 5.0
 
 
-@checked(weight=NON_NEGATIVE)
+@checked(preserve=NON_NEGATIVE, effort=NON_NEGATIVE)
 @dataclass(frozen=True)
-class Effort:
-    """Squared joint torques integrated over time, per metre walked (thousands of N^2 m^2 s / m)."""
+class Secondary:
+    """Which feasible gait is the prediction (objective 0: it walks and meets every constraint): the
+    weights of the secondary criterion's terms (all 0: the first feasible candidate, as in the paper).
+    ``preserve``: RMS (deg) of the mean scored cycle against the reference cycle over the angles no
+    constraint holds; ``effort``: squared joint torques integrated over time per metre walked
+    (thousands of N^2 m^2 s / m)."""
 
-    weight: float = 0.0
+    preserve: float = 0.0
+    effort: float = 0.0
 
 
 @checked(weight=NON_NEGATIVE, tolerance_pct=NON_NEGATIVE, threshold_n=POSITIVE)
@@ -130,7 +135,7 @@ class Objective:
     heading: Heading = field(default_factory=Heading)
     speed: Speed = field(default_factory=Speed)
     grf_symmetry: GrfSymmetry = field(default_factory=GrfSymmetry)
-    effort: Effort = field(default_factory=Effort)
+    secondary: Secondary = field(default_factory=Secondary)
     flight: Flight = field(default_factory=Flight)
     grf_peak: GrfPeak = field(default_factory=GrfPeak)
 
@@ -152,7 +157,7 @@ class SearchCoordinate:
 _P = {f.name: f.default for f in dataclasses.fields(PredictConfig)}
 #: The search fields that ``PredictConfig`` holds (and validates) as they are.
 SEARCH_FIELDS = ("seed", "sigma0", "popsize", "max_generations", "max_minutes", "target_objective", "restarts",
-                 "max_restarts", "robust_phases", "robust_jitter")
+                 "max_restarts", "robust_phases", "robust_jitter", "patience", "min_improvement")
 
 
 @checked(start=one_of("within_stops", "reference"), max_phase_shift=between(0.0, 0.5, low_open=True),
@@ -184,6 +189,10 @@ class Search:
     #: Score each candidate over this many start phases within +-robust_jitter (fraction of a cycle).
     robust_phases: int = _P["robust_phases"]
     robust_jitter: float = _P["robust_jitter"]
+    #: With a secondary criterion: converged once it has not improved by min_improvement (relative)
+    #: in this many generations.
+    patience: int = _P["patience"]
+    min_improvement: float = _P["min_improvement"]
 
     def __post_init__(self):
         if not self.coordinates:
@@ -261,15 +270,14 @@ def objective_config(scenario: Scenario) -> O.ObjectiveConfig:
         terms.append(O.Term("speed", obj.speed.weight, (("target_m_s", scenario.condition.speed_m_s),)))
     if obj.grf_symmetry.weight:
         terms.append(O.Term("grf_symmetry", obj.grf_symmetry.weight, (("tolerance_pct", obj.grf_symmetry.tolerance_pct),)))
-    if obj.effort.weight:
-        terms.append(O.Term("effort", obj.effort.weight))
     if obj.flight.weight:
         terms.append(O.Term("flight", obj.flight.weight, (("threshold_n", obj.flight.threshold_n),
                                                            ("tolerance_pct", obj.flight.tolerance_pct))))
     if obj.grf_peak.weight:
         bw = body_weight_n(skeleton.load_model(skeleton.ModelConfig(), scenario.condition.body()))
         terms.append(O.Term("grf_peak", obj.grf_peak.weight, (("body_weight_n", bw), ("limit_bw", obj.grf_peak.limit_bw))))
-    return O.ObjectiveConfig(terms=tuple(terms), cycles=scenario.cycles,
+    secondary = tuple(O.Term(name, getattr(obj.secondary, name)) for name in O.SECONDARY if getattr(obj.secondary, name))
+    return O.ObjectiveConfig(terms=tuple(terms), cycles=scenario.cycles, secondary=secondary,
                              scored_cycles=min(scenario.scored_cycles, scenario.cycles))
 
 

@@ -1,0 +1,100 @@
+"""The secondary criterion: feasible candidates rank before infeasible ones and among themselves by
+the criterion; ``preserve`` measures the walk against the person's reference; the search goes on
+after the first feasible candidate and says why it stopped."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gaitpredict import coordinates as C
+from gaitpredict.parallel.executors import SerialExecutor
+from gaitpredict.policy.mlp import shipped_policy
+from gaitpredict.predict import objective as O
+from gaitpredict.predict.compensation import reference_cycle
+from gaitpredict.predict.run import PredictionRun
+from gaitpredict.scenarios import files
+from gaitpredict.scenarios.schema import compile_scenario
+from gaitpredict.sim.simulator import Simulator
+
+
+def test_every_feasible_candidate_ranks_before_every_infeasible_one():
+    feasible = [O.fitness(0.0, s, True) for s in (0.0, 0.5, 3.0, 40.0, 1e6)]
+    infeasible = [O.fitness(o, 0.1, True) for o in (1e-9, 0.3, 1000.0)]
+    assert max(feasible) < min(infeasible)
+    assert feasible == sorted(feasible)  # ranked by the secondary value among themselves
+    for s in (0.5, 3.0, 40.0):
+        assert O.secondary_of(O.fitness(0.0, s, True)) == pytest.approx(s, rel=1e-12)
+    assert O.secondary_of(O.fitness(0.2, 1.0, True)) is None
+    assert O.fitness(0.0, 5.0, False) == 0.0 and O.fitness(0.7, 5.0, False) == 0.7  # no criterion: the objective
+
+
+@pytest.fixture(scope="module")
+def walk(library):
+    r = Simulator().run(library[0], cycles=4, policy=shipped_policy())
+    assert r.success
+    return r, reference_cycle(library[0])
+
+
+def test_preserve_measures_the_unconstrained_angles_against_the_reference(walk):
+    r, ref = walk
+    base = O.preserve(r, reference=ref, last=3)
+    assert 0.0 < base < 10.0  # deg: the shipped policy walks near its reference
+    j = C.index("hip_adduction_l")
+    moved = ref.copy()
+    moved[:, j] += np.radians(5.0)
+    assert O.preserve(r, reference=moved, last=3) > base + 0.1  # one of 26 angles 5 deg off
+    assert O.preserve(r, reference=moved, exclude=("hip_adduction_l",), last=3) == pytest.approx(
+        O.preserve(r, reference=ref, exclude=("hip_adduction_l",), last=3), abs=1e-12)
+    t = C.index("pelvis_ty")  # translations are not angles: never counted
+    shifted = ref.copy()
+    shifted[:, t] += 0.05
+    assert O.preserve(r, reference=shifted, last=3) == pytest.approx(base, abs=1e-12)
+
+
+def test_preserve_is_a_secondary_term_only():
+    from gaitpredict.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="secondary term"):
+        O.ObjectiveConfig(terms=(O.Term("failure", 1000.0), O.Term("preserve", 1.0)))
+    with pytest.raises(ConfigError, match="objective.secondary"):
+        O.ObjectiveConfig(secondary=(O.Term("heading", 1.0),))
+
+
+def _secondary_run(tmp_path, name, *edits):
+    # an ankle-foot orthosis over 3 cycles, not asked to walk straight: its start already walks
+    scenario = files.load("afo_right", ["cycles=3", "scored_cycles=2", "objective.heading.weight=0", "search.popsize=4",
+                                        "search.max_minutes=0", *edits])[0]
+    return PredictionRun(compile_scenario(scenario), tmp_path / name)
+
+
+def test_the_search_goes_on_after_the_first_feasible_candidate_and_says_why_it_stopped(tmp_path):
+    run = _secondary_run(tmp_path, "ranked", "objective.secondary.preserve=1", "search.max_generations=12",
+                         "search.patience=3")
+    st = run.search(SerialExecutor(), progress=False)
+    pred = run.finish(st)
+    assert pred["reproduced"] and pred["objective"] == 0.0 and pred["fitness"] < 0.0
+    assert pred["secondary"] == pytest.approx(O.secondary_of(pred["fitness"]), rel=1e-12)
+    assert pred["secondary"] == pred["secondary_reevaluated"] == pred["secondary_terms"]["preserve"]
+    assert pred["stop"].startswith("converged") and st.generation - st.improved_at == 3
+    rows = (tmp_path / "ranked" / "generations.csv").read_text().splitlines()
+    assert rows[0].endswith(",best_secondary") and len(rows) == st.generation + 1
+    # the first feasible candidate: without the criterion the search stops there
+    plain = _secondary_run(tmp_path, "plain", "search.max_generations=12")
+    first = plain.finish(plain.search(SerialExecutor(), progress=False))
+    assert first["stop"] == "target objective reached" and first["secondary"] is None
+    assert first["generations"] < pred["generations"]
+    saved = json.loads((tmp_path / "ranked" / "prediction.json").read_text())
+    assert saved["secondary_weights"] == {"preserve": 1.0}
+
+
+def test_a_resumed_ranked_search_ends_where_an_unbroken_one_ends(tmp_path):
+    edits = ("objective.secondary.preserve=1", "search.patience=50")
+    whole = _secondary_run(tmp_path, "whole", *edits, "search.max_generations=5")
+    a = whole.search(SerialExecutor(), progress=False)
+    part = _secondary_run(tmp_path, "part", *edits, "search.max_generations=3")
+    part.search(SerialExecutor(), progress=False)
+    longer = _secondary_run(tmp_path, "part", *edits, "search.max_generations=5")
+    b = longer.search(SerialExecutor(), resume=True, progress=False)
+    assert (b.generation, b.best_objective, b.improved_at) == (a.generation, a.best_objective, a.improved_at)
+    assert np.array_equal(a.best_x, b.best_x) and a.stop == b.stop == "generation budget (5)"
