@@ -98,3 +98,48 @@ def test_a_resumed_ranked_search_ends_where_an_unbroken_one_ends(tmp_path):
     b = longer.search(SerialExecutor(), resume=True, progress=False)
     assert (b.generation, b.best_objective, b.improved_at) == (a.generation, a.best_objective, a.improved_at)
     assert np.array_equal(a.best_x, b.best_x) and a.stop == b.stop == "generation budget (5)"
+
+
+# -- several seeds, one answer ------------------------------------------------------------------------
+
+def test_agreed_compensations_need_every_seed_on_one_side():
+    from gaitpredict.predict.seeds import agreed_compensations
+
+    def rows(mean_change, range_change, unit="deg"):
+        return [{"coordinate": "pelvis_list", "unit": unit, "mean_change": mean_change, "range_change": range_change}]
+
+    agreed = agreed_compensations([rows(2.0, 0.5), rows(3.5, -0.4), rows(1.2, 2.0)])
+    assert [a["text"] for a in agreed] == ["pelvis_list mean +1.2..+3.5 deg in all 3"]
+    assert agreed_compensations([rows(2.0, 0.0), rows(-2.0, 0.0)]) == []  # opposite signs: no agreement
+    hiking = agreed_compensations([rows(0.04, 0.0, "m"), rows(0.06, 0.0, "m")])  # metres, reported in cm
+    assert hiking[0]["text"] == "pelvis_list mean +4.0..+6.0 cm in all 2"
+
+
+def test_seeds_run_independent_searches_and_their_consensus(tmp_path, capsys):
+    from gaitpredict.cli import main
+
+    run = tmp_path / "multi"
+    argv = ["predict", "--scenario", "afo_right", "--seeds", "3", "--run-dir", str(run), "--set", "cycles=3",
+            "--set", "scored_cycles=2", "--set", "objective.heading.weight=0", "--set", "search.popsize=4",
+            "--set", "search.max_generations=2", "--set", "search.seed=7", "--no-robustness", "--no-report",
+            "--executor", "serial"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    listing = json.loads((run / "seeds.json").read_text())
+    assert listing == {"seeds": [7, 8, 9], "dirs": ["seed-7", "seed-8", "seed-9"]}
+    preds = [json.loads((run / d / "prediction.json").read_text()) for d in listing["dirs"]]
+    vectors = [tuple(p["vector"]) for p in preds]
+    assert len(set(vectors)) == 3  # independent searches
+    c = json.loads((run / "consensus.json").read_text())
+    assert [s["seed"] for s in c["seeds"]] == [7, 8, 9] and c["walked"] == 3
+    best = min(c["seeds"], key=lambda s: (s["fitness"], s["preserve_deg"]))
+    assert c["prediction_seed"] == best["seed"]
+    rows = {r["coordinate"]: r for r in c["coordinates"]}
+    assert len(rows) == 28 and all(r["spread"] >= 0 and r["change"] >= 0 for r in rows.values())
+    assert rows["ankle_angle_r"]["spread"] > 0  # three different searches, three different walks
+    assert (run / "consensus.png").stat().st_size > 10_000 and "consensus of 3 seeds" in out
+    # a finished multi-seed run resumes to the same consensus without searching again
+    assert main(["predict", "--resume", str(run), "--no-robustness", "--no-report"]) == 0
+    again = capsys.readouterr().out
+    assert again.count(": finished") == 3 and json.loads((run / "consensus.json").read_text()) == c
+    assert main(["predict", "--scenario", "afo_right", "--seeds", "1", "--run-dir", str(tmp_path / "x")]) == 2

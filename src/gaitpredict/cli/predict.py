@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -13,33 +14,59 @@ def _resume_key(item: str) -> str:
     return item.split("=", 1)[0].strip().removeprefix("search.")
 
 
+def _resume_edits(args, resumable) -> list[str]:
+    """``--set`` items of a resumed search: only its stopping rules and where it runs may change."""
+    for item in args.set:
+        if _resume_key(item) not in resumable:
+            raise GaitError(f"--resume with --set {item}: only {', '.join(resumable)} (of [search]) can change "
+                            "in a running search; start a new run for anything else")
+    return [item.strip().removeprefix("search.") for item in args.set]
+
+
 def cmd_predict(args) -> int:
     from gaitpredict import config as config_util
     from gaitpredict.predict import run as R
-    from gaitpredict.rundir import check_writable, write_text
+    from gaitpredict.predict import seeds as SD
+    from gaitpredict.rundir import check_writable, read_json, write_json
     from gaitpredict.scenarios import files as S
     from gaitpredict.scenarios.schema import compile_scenario
 
     scenario_files = {}
     if args.resume:
         run_dir = Path(args.resume)
-        if args.scenario:
-            raise GaitError("--resume continues the run's own scenario; --scenario starts a new run")
-        # --set on resume extends the stopping rules (e.g. --set search.max_minutes=30), recorded in config.json
-        for item in args.set:
-            if _resume_key(item) not in R.RESUMABLE:
-                raise GaitError(f"--resume with --set {item}: only {', '.join(R.RESUMABLE)} (of [search]) can change "
-                                "in a running search; start a new run for anything else")
-        cfg = config_util.override(R.load_config(run_dir), [item.strip().removeprefix("search.") for item in args.set])
-        R.check_problem(run_dir, cfg)
+        if args.scenario or args.seeds is not None:
+            raise GaitError("--resume continues the run's own scenario and seeds; --scenario and --seeds start a new run")
+        edits = _resume_edits(args, R.RESUMABLE)
+        if (run_dir / SD.SEEDS_FILE).is_file():  # a multi-seed run: every seed's search
+            listing = read_json(run_dir / SD.SEEDS_FILE)
+            dirs = SD.seed_dirs(run_dir, listing["seeds"])
+            started = [d for d in dirs if (d / "config.json").is_file()]
+            if not started:
+                raise GaitError(f"{run_dir}: no seed's search began; start a new run")
+            base = config_util.override(R.load_config(started[0]), edits)  # a seed that never began gets its config
+            runs = [(d, config_util.override(R.load_config(d), edits) if d in started else dataclasses.replace(base, seed=s))
+                    for d, s in zip(dirs, listing["seeds"])]
+        else:
+            runs = [(run_dir, config_util.override(R.load_config(run_dir), edits))]
+        for d, cfg in runs:
+            if (d / "config.json").is_file():
+                R.check_problem(d, cfg)
     else:
         edits = ([f"search.{k}={v}" for k, v in R.FULL.items()] if args.full else []) + list(args.set)
         scenario, text = S.load(args.scenario or S.DEFAULT, edits)
         cfg = compile_scenario(scenario)
         scenario_files = {"scenario.toml": text, "scenario_resolved.toml": S.dump(scenario)}
         run_dir = Path(args.run_dir or time.strftime(f"runs/{scenario.name}-%Y%m%d-%H%M%S"))
-        if any((run_dir / f).exists() for f in ("state.npz", "state.pkl", "config.json")):
+        if any((run_dir / f).exists() for f in ("state.npz", "state.pkl", "config.json", SD.SEEDS_FILE)):
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir}")
+        if args.seeds is None:
+            runs = [(run_dir, cfg)]
+        else:
+            seeds = [cfg.seed + k for k in range(args.seeds)]
+            runs = [(d, dataclasses.replace(cfg, seed=s)) for d, s in zip(SD.seed_dirs(run_dir, seeds), seeds)]
+            check_writable(run_dir)
+            write_json(run_dir / SD.SEEDS_FILE, {"seeds": seeds, "dirs": [d.name for d, _ in runs]})
+    cfg = runs[0][1]
     args.executor = args.executor or cfg.executor
     args.workers = cfg.workers if args.workers is None else args.workers
     args.address = cfg.ray_address if args.address is None else args.address
@@ -47,28 +74,49 @@ def cmd_predict(args) -> int:
 
     load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
     load_policy(cfg.scenario.policy)
+    print(f"scenario {cfg.scenario.name}: {cfg.scenario.title}")
+    ex = executor(args)
+    try:
+        for d, cfg_k in runs:
+            if len(runs) > 1 and (d / "prediction.json").is_file():
+                print(f"{d}: finished")
+                continue
+            # a seed of a multi-seed run that never began starts now; a lone run resumes from its state or says why not
+            resume = bool(args.resume) and (len(runs) == 1 or (d / "state.npz").is_file())
+            _predict_one(R, cfg_k, d, args, ex, resume=resume, scenario_files=scenario_files)
+    finally:
+        ex.close()
+    if len(runs) > 1:
+        agreed = SD.consensus(run_dir)
+        _print_consensus(agreed)
+        if agreed["coordinates"]:
+            from gaitpredict.report.plots import plot_consensus
+
+            print(f"consensus figure: {plot_consensus(agreed, run_dir / 'consensus.png')}")
+        print(f"results: {run_dir}")
+    return 0
+
+
+def _predict_one(R, cfg, run_dir: Path, args, ex, *, resume: bool, scenario_files: dict) -> dict:
+    """One search in ``run_dir`` (new or resumed), its robustness and report; prints its outcome."""
+    from gaitpredict import config as config_util
+    from gaitpredict.rundir import check_writable, write_json, write_text
+
     run = R.PredictionRun(cfg, run_dir)
     check_writable(run_dir)
     for name, text in scenario_files.items():
         write_text(run_dir / name, text)
-    if args.resume:
+    if resume:
         run.load_state()  # a bad or foreign state fails here, before anything is written
         if args.set:
-            from gaitpredict.rundir import write_json
-
             write_json(run_dir / "config.json", config_util.to_dict(cfg))
-    print(f"scenario {cfg.scenario.name}: {cfg.scenario.title}")
-    print(f"run directory: {run_dir}  ({run.space.size} parameters, executor {args.executor})")
-    ex = executor(args)
-    try:
-        st = run.search(ex, resume=bool(args.resume))
-        pred = run.finish(st)
-        if not args.no_robustness:
-            from gaitpredict.predict.robustness import robustness
+    print(f"run directory: {run_dir}  ({run.space.size} parameters, seed {cfg.seed}, executor {args.executor})")
+    st = run.search(ex, resume=resume)
+    pred = run.finish(st)
+    if not args.no_robustness:
+        from gaitpredict.predict.robustness import robustness
 
-            print(_robustness_line(robustness(run_dir, ex, n=args.robustness_n, jitter=cfg.robust_jitter)))
-    finally:
-        ex.close()
+        print(_robustness_line(robustness(run_dir, ex, n=args.robustness_n, jitter=cfg.robust_jitter)))
     print(f"best objective {pred['objective']:.4f} (re-simulated: {pred['objective_reevaluated']:.4f}); "
           f"cycles walked {pred['cycles_completed']} of {pred['cycles_target']}")
     if pred["secondary_weights"]:
@@ -86,7 +134,21 @@ def cmd_predict(args) -> int:
 
         print(f"report: {write_report(run_dir)}")
     print(f"results: {run_dir}")
-    return 0
+    return pred
+
+
+def _print_consensus(c: dict) -> None:
+    n = len(c["seeds"])
+    print(f"consensus of {n} seeds: {c['feasible']} feasible, {c['walked']} walked every cycle; "
+          f"the prediction is seed {c['prediction_seed']} ({c['prediction_dir']})")
+    small = [r for r in c["coordinates"] if r["small"]]
+    print(f"  spread small (at most {100 * 0.25:.0f} % of the predicted change, or 1.5 deg) on {len(small)} of "
+          f"{len(c['coordinates'])} coordinates")
+    for r in sorted(c["coordinates"], key=lambda r: -r["change"])[:8]:
+        print(f"  {r['coordinate']:18s} change {r['change']:6.2f} {r['unit']}, spread {r['spread']:5.2f} {r['unit']}"
+              f"{'' if r['small'] else '  (seeds disagree)'}")
+    for a in c["agreed"][:8]:
+        print(f"  every seed: {a['text']}")
 
 
 def _robustness_line(rb: dict) -> str:
@@ -158,6 +220,8 @@ def add_commands(sub) -> None:
     p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
                    help="a built-in scenario (gaitpredict scenarios list) or a scenario file; default knee_brace")
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
+    p.add_argument("--seeds", type=count(2), default=None, metavar="N",
+                   help="N independent searches (seeds s..s+N-1, each in RUN/seed-K) and their consensus")
     p.add_argument("--resume", default=None, metavar="RUN")
     p.add_argument("--run-dir", default=None)
     p.add_argument("--robustness-n", type=count(1), default=100)

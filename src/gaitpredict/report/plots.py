@@ -187,3 +187,34 @@ def plot_training(csv_paths, path) -> Path:
     if len(csv_paths) > 1:
         axes[0].legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_consensus(consensus: dict, path, *, names: list[str] | None = None) -> Path:
+    """The seeds' consensus (``predict.seeds.consensus``): per coordinate the mean predicted cycle
+    across seeds (red) with a band of one standard deviation between seeds, and the reference
+    (green); default coordinates: the twelve that change most."""
+    rows = {r["coordinate"]: r for r in consensus["coordinates"]}
+    if not rows:
+        raise ValueError("no seed walked every cycle: nothing to draw")
+    names = names or [r["coordinate"] for r in sorted(rows.values(), key=lambda r: -r["change"])[:12]]
+    ncol = 4
+    nrow = int(np.ceil(len(names) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 2.7 * nrow), sharex=True, squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        r = rows[name]
+        mean, band = np.array(r["mean_cycle"]), np.array(r["spread_band"])
+        x = np.linspace(0, 100, mean.size)
+        ax.fill_between(x, mean - band, mean + band, color="tab:red", alpha=0.25, lw=0, label="spread between seeds")
+        ax.plot(x, mean, color="tab:red", lw=1.5, label="mean prediction")
+        ax.plot(x, r["reference_cycle"], color="tab:green", lw=2, label="C0")
+        ax.set_title(f"{name}: spread {r['spread']:.1f} / change {r['change']:.1f} {r['unit']}", fontsize=9)
+        ax.set_ylabel(r["unit"])
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("% gait cycle")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper left", ncol=len(labels), fontsize=9, frameon=False)
+    fig.suptitle(f"{consensus['scenario']}: {len(consensus['seeds'])} seeds, the mean scored cycle of each")
+    return _save(fig, path)

@@ -1,0 +1,115 @@
+"""Several searches, one answer: the consensus of predictions with different seeds.
+
+``predict --seeds N`` runs N independent searches of one scenario (seeds s, s+1, ...), each in its
+own run directory ``seed-K/`` under the run's; this module reads them back and says what they
+agree on: per coordinate the mean predicted cycle across the seeds, its spread (RMS of the seeds'
+mean cycles around that mean) against the predicted change (RMS of that mean against the
+reference cycle), the compensations every seed shows with the same sign, and which seed is the
+prediction (the best fitness: the secondary criterion when the scenario has one; ties, and runs
+without one, by ``preserve``, measured here on every seed).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict import objective as O
+from gaitpredict.predict.compensation import compensations, cycle_coordinates, reference_cycle
+from gaitpredict.predict.run import load_config
+from gaitpredict.rundir import read_json, write_json
+from gaitpredict.sim.rollout import Rollout
+
+#: Where a multi-seed run lists its seeds and their directories.
+SEEDS_FILE = "seeds.json"
+#: A seed's spread counts as small at most this share of the predicted change, or this many deg.
+SPREAD_SHARE, SPREAD_DEG = 0.25, 1.5
+#: Smallest change every seed must show for an agreed compensation (deg; cm for translations).
+AGREED_MIN = 1.0
+
+
+def seed_dirs(run_dir: Path, seeds: list[int]) -> list[Path]:
+    return [Path(run_dir) / f"seed-{s}" for s in seeds]
+
+
+def mean_scored_cycle(rollout: Rollout, scored: int) -> np.ndarray | None:
+    """The mean of the last ``scored`` completed cycles (101 x 29, walking frame; None without any)."""
+    n = len(rollout.cycle_bounds())
+    if not n:
+        return None
+    return np.mean([cycle_coordinates(rollout, i) for i in range(max(n - scored, 0), n)], axis=0)
+
+
+def _scale(name: str) -> tuple[float, str]:
+    return (100.0, "cm") if name in C.TRANSLATIONS else (180.0 / np.pi, "deg")
+
+
+def consensus(run_dir: Path) -> dict:
+    """The consensus of a multi-seed run (module docstring); also written to ``consensus.json``."""
+    run_dir = Path(run_dir)
+    listing = read_json(run_dir / SEEDS_FILE)
+    seeds, dirs = listing["seeds"], [run_dir / d for d in listing["dirs"]]
+    cfg = None
+    per_seed, cycles = [], []
+    for seed, d in zip(seeds, dirs):
+        cfg = load_config(d)
+        pred = E.load_json(d / "prediction.json")
+        rollout = Rollout.load(d / "best_rollout.npz")
+        scen = cfg.scenario
+        ref = reference_cycle(E.load_reference(scen.reference))
+        mean = mean_scored_cycle(rollout, scen.objective.scored_cycles)
+        preserve = O.preserve(rollout, reference=ref, exclude=scen.objective.constrained, last=scen.objective.scored_cycles)
+        per_seed.append({"seed": seed, "dir": d.name, "objective": pred["objective"], "fitness": pred["fitness"],
+                         "secondary": pred.get("secondary"), "preserve_deg": preserve,
+                         "constraints_met": pred["constraints_met"], "cycles_completed": pred["cycles_completed"],
+                         "generations": pred["generations"], "search_wall_s": pred["search_wall_s"],
+                         "stop": pred.get("stop", "")})
+        cycles.append(mean)
+    target = cfg.scenario.objective.cycles
+    walked = [i for i, c in enumerate(cycles) if c is not None and per_seed[i]["cycles_completed"] == target]
+    best = min(range(len(per_seed)), key=lambda i: (i not in walked, per_seed[i]["fitness"], per_seed[i]["preserve_deg"]))
+    out = {"scenario": cfg.scenario.name, "seeds": per_seed, "prediction_seed": per_seed[best]["seed"],
+           "prediction_dir": per_seed[best]["dir"], "walked": len(walked),
+           "feasible": sum(1 for s in per_seed if s["objective"] == 0.0), "coordinates": [], "agreed": []}
+    if walked:
+        stack = np.stack([cycles[i] for i in walked])
+        mean = stack.mean(axis=0)
+        ref = reference_cycle(E.load_reference(cfg.scenario.reference))
+        for j, name in enumerate(C.COORDINATES):
+            if name == "pelvis_tx":
+                continue
+            k, unit = _scale(name)
+            spread = float(np.sqrt(np.mean((stack[:, :, j] - mean[:, j]) ** 2)) * k)
+            change = float(np.sqrt(np.mean((mean[:, j] - ref[:, j]) ** 2)) * k)
+            out["coordinates"].append({
+                "coordinate": name, "unit": unit, "spread": spread, "change": change,
+                "spread_share": spread / change if change > 0 else None,
+                "small": bool(spread <= SPREAD_SHARE * change or (unit == "deg" and spread <= SPREAD_DEG)),
+                "mean_cycle": (mean[:, j] * k).round(4).tolist(),
+                "spread_band": (stack[:, :, j].std(axis=0) * k).round(4).tolist(),
+                "reference_cycle": (ref[:, j] * k).round(4).tolist()})
+        out["agreed"] = agreed_compensations([compensations(stack[s], ref) for s in range(len(walked))])
+    write_json(run_dir / "consensus.json", out)
+    return out
+
+
+def agreed_compensations(per_seed: list[list[dict]]) -> list[dict]:
+    """The changes of range and of mean (from ``compensations``) that every seed shows with the same
+    sign and at least ``AGREED_MIN`` deg (or cm): "pelvis_ty mean +4.1..+5.8 cm in all 5"."""
+    out = []
+    n = len(per_seed)
+    for j, row in enumerate(per_seed[0]):
+        name = row["coordinate"]
+        k = 100.0 if row["unit"] == "m" else 1.0
+        unit = "cm" if row["unit"] == "m" else "deg"
+        for key, what in (("mean_change", "mean"), ("range_change", "range")):
+            v = np.array([seed[j][key] for seed in per_seed]) * k
+            if (v >= AGREED_MIN).all() or (v <= -AGREED_MIN).all():
+                out.append({"coordinate": name, "measure": what, "unit": unit, "low": float(v.min()),
+                            "high": float(v.max()),
+                            "text": f"{name} {what} {v.min():+.1f}..{v.max():+.1f} {unit} in all {n}"})
+    out.sort(key=lambda a: -min(abs(a["low"]), abs(a["high"])))
+    return out
