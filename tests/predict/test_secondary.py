@@ -143,3 +143,21 @@ def test_seeds_run_independent_searches_and_their_consensus(tmp_path, capsys):
     again = capsys.readouterr().out
     assert again.count(": finished") == 3 and json.loads((run / "consensus.json").read_text()) == c
     assert main(["predict", "--scenario", "afo_right", "--seeds", "1", "--run-dir", str(tmp_path / "x")]) == 2
+    # the same seeds' first feasible candidates (re-simulated): the answer of the search without a criterion
+    from gaitpredict.predict.seeds import consensus
+
+    first = consensus(run, choice="first_feasible")
+    assert (run / "consensus_first_feasible.json").is_file() and first["choice"] == "first_feasible"
+    assert all(f["generations"] <= s["generations"] and f["objective"] == 0.0 for f, s in zip(first["seeds"], c["seeds"]))
+
+
+def test_the_first_feasible_candidate_of_a_ranked_search_is_the_plain_search_s_answer(tmp_path):
+    """With a secondary criterion the search runs as without one until a candidate is feasible; the
+    first feasible one, recorded, is what the search without the criterion predicts."""
+    ranked = _secondary_run(tmp_path, "ranked", "objective.secondary.preserve=1", "search.max_generations=6",
+                            "search.patience=2")
+    r = ranked.finish(ranked.search(SerialExecutor(), progress=False))
+    plain = _secondary_run(tmp_path, "plain", "search.max_generations=6")
+    p = plain.finish(plain.search(SerialExecutor(), progress=False))
+    assert r["first_feasible"]["generation"] == p["generations"] == p["first_feasible"]["generation"]
+    assert r["first_feasible"]["vector"] == p["vector"] == p["first_feasible"]["vector"]

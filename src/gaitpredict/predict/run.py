@@ -133,6 +133,9 @@ class SearchState:
     improved_at: int = 0
     #: Why the search stopped (set when it does).
     stop: str = ""
+    #: (generation, vector in [0, 1]) of the first feasible candidate: what the paper's search,
+    #: which stops there, predicts (the first of its generation, as that search picks it).
+    first_feasible: tuple[int, np.ndarray] | None = None
 
 
 class PredictionRun:
@@ -317,6 +320,10 @@ class PredictionRun:
                 st.generation += 1
                 st.evaluations += len(xs) * len(self.offsets)
                 st.history.append((st.restart, st.popsize, _digest(xs), list(objs)))
+                if st.first_feasible is None:
+                    feasible = [k for k, o in enumerate(objs) if (o < 0.0 if self.ranks else o == 0.0)]
+                    if feasible:
+                        st.first_feasible = (st.generation, np.asarray(xs[feasible[0]]).copy())
                 i = int(np.argmin(objs))
                 if objs[i] < st.best_objective:
                     if self.improves(objs[i], st.best_objective):
@@ -403,6 +410,8 @@ class PredictionRun:
             "secondary": best.get("secondary"), "secondary_reevaluated": again["secondary"],
             "secondary_terms": best["phases"][0].get("secondary_terms", {}),
             "secondary_weights": {t.key: t.weight for t in objective.secondary},
+            "first_feasible": None if st.first_feasible is None else {
+                "generation": st.first_feasible[0], "vector": self.to_physical(st.first_feasible[1]).tolist()},
             "terms": best["phases"][0]["terms"], "generations": st.generation,
             "evaluations": st.evaluations, "search_wall_s": round(st.wall_s, 1), "restarts": st.restart,
             "parameters": self.space.size, "labels": self.space.labels(), "vector": vector.tolist(),

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.errors import GaitError
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.compensation import compensations, cycle_coordinates, reference_cycle
@@ -47,31 +48,44 @@ def _scale(name: str) -> tuple[float, str]:
     return (100.0, "cm") if name in C.TRANSLATIONS else (180.0 / np.pi, "deg")
 
 
-def consensus(run_dir: Path) -> dict:
-    """The consensus of a multi-seed run (module docstring); also written to ``consensus.json``."""
+def consensus(run_dir: Path, *, choice: str = "best") -> dict:
+    """The consensus of a multi-seed run (module docstring), of each seed's best candidate, or with
+    ``choice="first_feasible"`` of its first feasible one (what the search without a secondary
+    criterion predicts; re-simulated here); written to ``consensus.json`` (or
+    ``consensus_first_feasible.json``)."""
     run_dir = Path(run_dir)
     listing = read_json(run_dir / SEEDS_FILE)
     seeds, dirs = listing["seeds"], [run_dir / d for d in listing["dirs"]]
-    cfg = None
+    cfg, ctx = None, None
     per_seed, cycles = [], []
     for seed, d in zip(seeds, dirs):
         cfg = load_config(d)
         pred = E.load_json(d / "prediction.json")
-        rollout = Rollout.load(d / "best_rollout.npz")
+        if choice == "best":
+            rollout = Rollout.load(d / "best_rollout.npz")
+        else:
+            if pred.get("first_feasible") is None:
+                raise GaitError(f"{d / 'prediction.json'}: no feasible candidate was found")
+            ctx = ctx or E.Context(cfg.scenario)
+            rollout = ctx.simulate(np.array(pred["first_feasible"]["vector"]))
         scen = cfg.scenario
         ref = reference_cycle(E.load_reference(scen.reference))
         mean = mean_scored_cycle(rollout, scen.objective.scored_cycles)
         preserve = O.preserve(rollout, reference=ref, exclude=scen.objective.constrained, last=scen.objective.scored_cycles)
-        per_seed.append({"seed": seed, "dir": d.name, "objective": pred["objective"], "fitness": pred["fitness"],
-                         "secondary": pred.get("secondary"), "preserve_deg": preserve,
-                         "constraints_met": pred["constraints_met"], "cycles_completed": pred["cycles_completed"],
-                         "generations": pred["generations"], "search_wall_s": pred["search_wall_s"],
-                         "stop": pred.get("stop", "")})
+        row = {"seed": seed, "dir": d.name, "objective": pred["objective"], "fitness": pred["fitness"],
+               "secondary": pred.get("secondary"), "preserve_deg": preserve, "constraints_met": pred["constraints_met"],
+               "cycles_completed": rollout.cycles_completed, "generations": pred["generations"],
+               "search_wall_s": pred["search_wall_s"], "stop": pred.get("stop", "")}
+        if choice != "best":  # feasible, found at that generation after that search time
+            g = pred["first_feasible"]["generation"]
+            row.update(objective=0.0, fitness=0.0, secondary=None, constraints_met=True, generations=g,
+                       search_wall_s=_wall_at(d / "generations.csv", g), stop="first feasible candidate")
+        per_seed.append(row)
         cycles.append(mean)
     target = cfg.scenario.objective.cycles
     walked = [i for i, c in enumerate(cycles) if c is not None and per_seed[i]["cycles_completed"] == target]
     best = min(range(len(per_seed)), key=lambda i: (i not in walked, per_seed[i]["fitness"], per_seed[i]["preserve_deg"]))
-    out = {"scenario": cfg.scenario.name, "seeds": per_seed, "prediction_seed": per_seed[best]["seed"],
+    out = {"scenario": cfg.scenario.name, "choice": choice, "seeds": per_seed, "prediction_seed": per_seed[best]["seed"],
            "prediction_dir": per_seed[best]["dir"], "walked": len(walked),
            "feasible": sum(1 for s in per_seed if s["objective"] == 0.0), "coordinates": [], "agreed": []}
     if walked:
@@ -92,8 +106,19 @@ def consensus(run_dir: Path) -> dict:
                 "spread_band": (stack[:, :, j].std(axis=0) * k).round(4).tolist(),
                 "reference_cycle": (ref[:, j] * k).round(4).tolist()})
         out["agreed"] = agreed_compensations([compensations(stack[s], ref) for s in range(len(walked))])
-    write_json(run_dir / "consensus.json", out)
+    write_json(run_dir / ("consensus.json" if choice == "best" else f"consensus_{choice}.json"), out)
     return out
+
+
+def _wall_at(log: Path, generation: int) -> float | None:
+    """The search time (s) ``generations.csv`` records at the end of ``generation``."""
+    import csv
+
+    with open(log, newline="") as f:
+        for row in csv.DictReader(f):
+            if int(row["generation"]) == generation:
+                return float(row["wall_s"])
+    return None
 
 
 def agreed_compensations(per_seed: list[list[dict]]) -> list[dict]:
