@@ -80,7 +80,8 @@ def main() -> None:
     OUT.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps({k: result[k] for k in ("search_wall_s_total", "search_wall_s_to_first_feasible_total")}))
     for k in ("before", "after"):
-        print(k, "all small:", result[k]["all_small"], {n: (v["spread"], v["change"]) for n, v in result[k]["coordinates"].items()})
+        rows = result[k]["coordinates"].items()
+        print(k, "all small:", result[k]["all_small"], {n: (v["spread"], v["change"]) for n, v in rows})
 
 
 if __name__ == "__main__":
