@@ -1,6 +1,8 @@
-"""Several seeds of the default scenario, before and after the secondary criterion.
+"""Several seeds of one scenario, before and after the secondary criterion.
 
-Runs ``gaitpredict predict --seeds N`` on the default scenario (knee_brace) with the secondary
+Runs ``gaitpredict predict --seeds N`` on a scenario (default ``hip_flexion_limit_right``: the
+default ``knee_brace`` has no feasible candidate within its budget with the shipped policy, so
+nothing ranks its predictions; docs/prediction.md) with the secondary
 criterion ``preserve`` (weight 1), then reads the consensus of each seed's prediction ("after")
 and of each seed's first feasible candidate ("before": what the search without a secondary
 criterion predicts; the searches are identical up to that candidate). Writes
@@ -9,7 +11,7 @@ the issue's check (on the modification space's coordinates and the hip, knee and
 spread at most 25 % of the change, or at most 1.5 deg), the compensations every seed shows, and
 the time to the first feasible candidate against the whole search.
 
-Run: .venv/bin/python benchmarks/seeds.py [--seeds 5] [--run-dir runs/seeds-bench] (resumable:
+Run: .venv/bin/python benchmarks/seeds.py [--scenario NAME] [--seeds 5] [--run-dir runs/seeds-bench] (resumable:
 run it again on the same --run-dir after a kill).
 """
 
@@ -26,7 +28,7 @@ from gaitpredict.cli import main as cli
 from gaitpredict.predict.seeds import consensus
 from gaitpredict.scenarios import files
 
-OUT = Path(__file__).parent / "results" / "seeds.json"
+RESULTS = Path(__file__).parent / "results"
 CHECKED = ("hip_flexion_r", "hip_flexion_l", "knee_angle_r", "knee_angle_l", "ankle_angle_r", "ankle_angle_l")
 
 
@@ -45,6 +47,7 @@ def _check(c: dict, names: list[str]) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="hip_flexion_limit_right")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--run-dir", default="runs/seeds-bench")
     args = p.parse_args()
@@ -53,22 +56,23 @@ def main() -> None:
     if (run / "seeds.json").is_file():
         code = cli(["predict", "--resume", str(run), "--no-robustness", "--no-report"])
     else:
-        code = cli(["predict", "--seeds", str(args.seeds), "--run-dir", str(run), "--set", "objective.secondary.preserve=1",
+        code = cli(["predict", "--scenario", args.scenario, "--seeds", str(args.seeds), "--run-dir", str(run),
+                    "--set", "objective.secondary.preserve=1",
                     "--no-robustness", "--no-report"])
     if code:
         raise SystemExit(code)
     wall = time.perf_counter() - t0
     after, before = consensus(run), consensus(run, choice="first_feasible")
-    scenario = files.load(files.DEFAULT)[0]
+    scenario = files.load(args.scenario)[0]
     names = [c.name for c in scenario.search.coordinates] + [n for n in CHECKED if n not in
                                                                {c.name for c in scenario.search.coordinates}]
     result = {
-        "what": f"default scenario ({scenario.name}), {args.seeds} seeds, 15 cycles; 'after': each seed's prediction "
+        "what": f"scenario {scenario.name}, {args.seeds} seeds, 15 cycles; 'after': each seed's prediction "
                 "with the secondary criterion preserve (weight 1); 'before': each seed's first feasible candidate "
                 "(the search without a criterion stops there); spread = RMS of the seeds' mean scored cycles around "
                 "their mean, change = RMS of that mean against the reference cycle (deg; cm for pelvis_ty)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-        "command": f"python benchmarks/seeds.py --seeds {args.seeds}",
+        "command": f"python benchmarks/seeds.py --scenario {args.scenario} --seeds {args.seeds}",
         "wall_s_this_invocation": round(wall, 1),
         "search_wall_s_total": round(sum(s["search_wall_s"] for s in after["seeds"]), 1),
         "search_wall_s_to_first_feasible_total": round(sum(s["search_wall_s"] or 0.0 for s in before["seeds"]), 1),
@@ -76,8 +80,9 @@ def main() -> None:
         "before": _check(before, names),
         "after": _check(after, names),
     }
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(result, indent=1) + "\n")
+    out = RESULTS / f"seeds_{args.scenario}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps({k: result[k] for k in ("search_wall_s_total", "search_wall_s_to_first_feasible_total")}))
     for k in ("before", "after"):
         rows = result[k]["coordinates"].items()
