@@ -83,7 +83,7 @@ def cmd_predict(args) -> int:
                 continue
             # a seed of a multi-seed run that never began starts now; a lone run resumes from its state or says why not
             resume = bool(args.resume) and (len(runs) == 1 or (d / "state.npz").is_file())
-            _predict_one(R, cfg_k, d, args, ex, resume=resume, scenario_files=scenario_files)
+            _predict_one(cfg_k, d, args, ex, resume=resume, scenario_files=scenario_files)
     finally:
         ex.close()
     if len(runs) > 1:
@@ -97,12 +97,13 @@ def cmd_predict(args) -> int:
     return 0
 
 
-def _predict_one(R, cfg, run_dir: Path, args, ex, *, resume: bool, scenario_files: dict) -> dict:
+def _predict_one(cfg, run_dir: Path, args, ex, *, resume: bool, scenario_files: dict) -> dict:
     """One search in ``run_dir`` (new or resumed), its robustness and report; prints its outcome."""
     from gaitpredict import config as config_util
+    from gaitpredict.predict.run import PredictionRun
     from gaitpredict.rundir import check_writable, write_json, write_text
 
-    run = R.PredictionRun(cfg, run_dir)
+    run = PredictionRun(cfg, run_dir)
     check_writable(run_dir)
     for name, text in scenario_files.items():
         write_text(run_dir / name, text)
