@@ -1,6 +1,6 @@
 """The ``gaitpredict`` command line. Errors print one line and exit non-zero.
 
-One module per command group (``data``, ``stages``, ``predict``); each adds its commands to the parser.
+One module per command group (``data``, ``subject``, ``stages``, ``predict``); each adds its commands to the parser.
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gaitpredict.cli import data, predict, stages
+from gaitpredict.cli import data, predict, stages, subject
 from gaitpredict.errors import GaitError
 
 
@@ -22,7 +22,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gaitpredict", description="Predictive gait simulation.")
     sub = p.add_subparsers(dest="command", required=True)
-    for group in (data, stages, predict):
+    for group in (data, subject, stages, predict):
         group.add_commands(sub)
     return p
 

@@ -74,10 +74,10 @@ def policy_arg(spec: str | None):
     return None if spec in (None, "none") else load_policy(spec)
 
 
-def library_cycle(k: int):
-    from gaitpredict.curves.curveset import default_library
+def library_cycle(k: int, subject: str = "built-in"):
+    from gaitpredict.data.subjects import library
 
-    lib = default_library()
+    lib = library(subject)
     if not 1 <= k <= len(lib):
         raise GaitError(f"--cycle {k}: expected 1..{len(lib)}")
     return lib[k - 1]

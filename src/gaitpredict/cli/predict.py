@@ -25,6 +25,8 @@ def cmd_predict(args) -> int:
         run_dir = Path(args.resume)
         if args.scenario:
             raise GaitError("--resume continues the run's own scenario; --scenario starts a new run")
+        if args.subject is not None:
+            raise GaitError("--resume continues the run's own subject; --subject starts a new run")
         # --set on resume extends the stopping rules (e.g. --set search.max_minutes=30), recorded in config.json
         for item in args.set:
             if _resume_key(item) not in R.RESUMABLE:
@@ -34,6 +36,7 @@ def cmd_predict(args) -> int:
         R.check_problem(run_dir, cfg)
     else:
         edits = ([f"search.{k}={v}" for k, v in R.FULL.items()] if args.full else []) + list(args.set)
+        edits += [f"subject={args.subject}"] if args.subject is not None else []
         scenario, text = S.load(args.scenario or S.DEFAULT, edits)
         cfg = compile_scenario(scenario)
         scenario_files = {"scenario.toml": text, "scenario_resolved.toml": S.dump(scenario)}
@@ -45,7 +48,7 @@ def cmd_predict(args) -> int:
     args.address = cfg.ray_address if args.address is None else args.address
     from gaitpredict.predict.evaluate import load_policy, load_reference
 
-    load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
+    load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject)  # bad references and policies fail here, before any work
     load_policy(cfg.scenario.policy)
     run = R.PredictionRun(cfg, run_dir)
     check_writable(run_dir)
@@ -154,6 +157,8 @@ def add_commands(sub) -> None:
     p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
                    help="a built-in scenario (gaitpredict scenarios list) or a scenario file; default knee_brace")
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
+    p.add_argument("--subject", default=None, metavar="NAME", help="whose body and cycles (default: the scenario's "
+                   "subject key, built-in unless it says otherwise); the scenario's reference names a cycle of it")
     p.add_argument("--resume", default=None, metavar="RUN")
     p.add_argument("--run-dir", default=None)
     p.add_argument("--robustness-n", type=count(1), default=100)

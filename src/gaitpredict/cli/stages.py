@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from gaitpredict.cli.common import count, library_cycle, number, policy_arg, print_table
+from gaitpredict.cli.subject import subject_arg
 from gaitpredict.errors import GaitError
 
 
@@ -15,13 +16,13 @@ def cmd_simulate(args) -> int:
     from gaitpredict.sim.config import SimConfig
     from gaitpredict.sim.simulator import Simulator
 
-    cfg = config_util.override(SimConfig(), args.set)
-    curves = library_cycle(args.cycle)
+    cfg = config_util.override(SimConfig(), [f"model.subject={args.subject}"] + args.set)
+    curves = library_cycle(args.cycle, cfg.model.subject)
     policy = policy_arg(args.policy)
     sim = Simulator(cfg)
     r = sim.run(curves, start_phase=args.phase, cycles=args.cycles, policy=policy)
-    realism = R.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model)
-    summary = {"cycle": curves.name, "policy": args.policy or "none"} | r.summary() | {
+    realism = R.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model, subject=cfg.model.subject)
+    summary = {"subject": cfg.model.subject, "cycle": curves.name, "policy": args.policy or "none"} | r.summary() | {
         "human_like": realism["human_like"], "realism_worst": realism.get("worst", {})}
     if args.out:
         from gaitpredict.data.writers import write_opensim
@@ -71,16 +72,28 @@ def cmd_train(args) -> int:
             raise GaitError(f"{info}: its config no longer matches the problem the run was started on "
                             "(edited by hand?); nothing was changed")
         cfg = config_util.override(cfg, steps + args.set)
+        if args.subject not in ("built-in", cfg.env.sim.model.subject) or args.init is not None:
+            raise GaitError(f"--resume continues the run's own subject ({cfg.env.sim.model.subject}) and start; "
+                            "--subject and --init start a new run")
     else:
-        cfg = PPOConfig(clips=args.clips, seed=args.seed)
-        cfg = config_util.override(cfg, steps + args.set)
-        run_dir = Path(args.run_dir or f"runs/train-{cfg.clips}-seed{cfg.seed}")
+        cfg = PPOConfig(clips=args.clips or _all_cycles(args.subject), seed=args.seed)
+        init = [] if args.init is None else [f"init_from={args.init}"]
+        cfg = config_util.override(cfg, [f"env.sim.model.subject={args.subject}"] + init + steps + args.set)
+        who = "" if args.subject == "built-in" else f"{args.subject}-"
+        run_dir = Path(args.run_dir or f"runs/train-{who}{cfg.clips}-seed{cfg.seed}")
         if (run_dir / "checkpoint.pt").exists() or (run_dir / "run.json").exists():
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir} or another --run-dir")
     print(f"run directory: {run_dir}")
     Trainer(cfg, run_dir).train(resume=bool(args.resume))
     print(f"policy: {run_dir / 'policy.npz'}")
     return 0
+
+
+def _all_cycles(subject: str) -> str:
+    """Every cycle of a subject's library ("1-8" for the built-in one: its training set)."""
+    from gaitpredict.data.subjects import BUILT_IN, library
+
+    return "1-8" if subject == BUILT_IN else f"1-{len(library(subject))}"
 
 
 def _realism_columns(real: dict) -> dict:
@@ -96,11 +109,14 @@ def _realism_columns(real: dict) -> dict:
 
 def cmd_evaluate_policy(args) -> int:
     from gaitpredict.policy.evaluation import evaluate_policy
+    from gaitpredict import config as config_util
+    from gaitpredict.sim.config import SimConfig
 
     tables = {}
+    cfg = config_util.override(SimConfig(), [f"model.subject={args.subject}"])
     for spec in args.policy:
         policy = policy_arg(spec)
-        tables[spec] = evaluate_policy(policy, cycles=args.cycles, knee_brace_deg=args.brace)
+        tables[spec] = evaluate_policy(policy, cycles=args.cycles, knee_brace_deg=args.brace, cfg=cfg)
         tables[spec]["samples"] = policy.meta.get("samples") if policy is not None else 0
     if args.json:
         print(json.dumps(tables[args.policy[0]] if len(tables) == 1 else tables, indent=1))
@@ -133,10 +149,15 @@ def add_commands(sub) -> None:
     s.add_argument("--out", default=None, metavar="DIR",
                    help="write OpenSim files (kinematics .mot, GRF .mot + ExternalLoads .xml), the rollout and its realism")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="edit SimConfig")
+    subject_arg(s)
     s.set_defaults(func=cmd_simulate)
 
     t = sub.add_parser("train", help="PPO training of the correction policy")
-    t.add_argument("--clips", default="1-8", help="1-based C0 cycles, e.g. 1-8 or 3")
+    t.add_argument("--clips", default=None, help="1-based cycles, e.g. 1-8 or 3 (default: 1-8 of the built-in "
+                   "subject, every cycle of another)")
+    t.add_argument("--init", default=None, metavar="shipped|POLICY",
+                   help="start from the shipped policy, a policy .npz or a run's checkpoint.pt (fine-tuning)")
+    subject_arg(t)
     t.add_argument("--steps", type=count(1), default=None, help="total policy steps")
     t.add_argument("--seed", type=count(0), default=1)
     t.add_argument("--resume", default=None, metavar="RUN")
@@ -150,4 +171,5 @@ def add_commands(sub) -> None:
     e.add_argument("--brace", type=number(0.0, 120.0, low_open=True, high_open=True), default=None, metavar="DEG",
                    help="brace the right knee at DEG flexion and clip each reference's knee there")
     e.add_argument("--json", action="store_true")
+    subject_arg(e)
     e.set_defaults(func=cmd_evaluate_policy)

@@ -110,9 +110,9 @@ def write_contacts(contacts: dict) -> None:
     skeleton.FIGURES.write_text(json.dumps(fig, indent=1))
 
 
-def ground_aligned(cycle: GaitCycle, cfg=skeleton.ModelConfig()) -> GaitCycle:
+def ground_aligned(cycle: GaitCycle, cfg=skeleton.ModelConfig(), *, figures: dict | None = None) -> GaitCycle:
     """The cycle with pelvis_ty shifted, sample by sample, so that the lowest contact sphere just
-    touches the floor when the skeleton is posed by it.
+    touches the floor when the skeleton (of ``figures``, default ``cfg.subject``'s) is posed by it.
 
     Measured pelvis heights and the model's rigid feet disagree by a few centimetres over the
     cycle (soft tissue, the welded toes): unaligned, the reference floats at heel strike and sinks
@@ -122,7 +122,7 @@ def ground_aligned(cycle: GaitCycle, cfg=skeleton.ModelConfig()) -> GaitCycle:
 
     from gaitpredict import coordinates as C
 
-    model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg))
+    model = mujoco.MjModel.from_xml_string(skeleton.build_mjcf(cfg, figures=figures))
     data = mujoco.MjData(model)
     spheres = [model.geom(n).id for names in _SPHERES.values() for n in names]
     spheres += [model.geom(n).id for n in _FOREFOOT if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0]

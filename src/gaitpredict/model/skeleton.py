@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gaitpredict import coordinates as C
-from gaitpredict.config import POSITIVE, between, checked
+from gaitpredict.config import POSITIVE, Rule, between, checked
 
 FIGURES = Path(__file__).with_name("subject1.json")
 
@@ -55,7 +55,16 @@ def joint_group(coordinate: str) -> str:
             "arm_rot": "arm", "elbow_flex": "elbow"}.get(base, "lumbar" if base.startswith("lumbar") else base)
 
 
-@checked(timestep_s=between(0.0, 0.05, low_open=True), kp_hip=POSITIVE, kp_knee=POSITIVE, kp_ankle=POSITIVE,
+def _subject_name(name: str) -> bool:
+    from gaitpredict.data.subjects import valid_name
+
+    return valid_name(name)
+
+
+_SUBJECT = Rule("built-in or a subject name (letters, digits, '_' and '-')", _subject_name)
+
+
+@checked(subject=_SUBJECT, timestep_s=between(0.0, 0.05, low_open=True), kp_hip=POSITIVE, kp_knee=POSITIVE, kp_ankle=POSITIVE,
          kp_subtalar=POSITIVE, kp_lumbar=POSITIVE, kp_arm=POSITIVE, kp_elbow=POSITIVE, damping_factor=POSITIVE,
          friction=POSITIVE, foot_sphere_radius_m=between(0.0, 0.1, low_open=True), foot_solref_s=between(0.0, 1.0, low_open=True),
          foot_dampratio=POSITIVE, foot_solimp_width_m=POSITIVE)
@@ -83,6 +92,9 @@ class ModelConfig:
     foot_solref_s: float = 0.025
     foot_dampratio: float = 1.5
     foot_solimp_width_m: float = 0.001
+    #: Whose body: "built-in" (subject1 of Falisse et al. 2019) or a subject added with
+    #: ``gaitpredict subject add`` (``data.subjects``); it also picks the cycle library.
+    subject: str = "built-in"
 
     def kp(self, group: str) -> float:
         return getattr(self, f"kp_{group}")
@@ -101,9 +113,14 @@ class BodyChanges:
 
 
 
-def subject_figures() -> dict:
-    """The built-in subject's segment figures (``subject1.json``)."""
-    return json.loads(FIGURES.read_text())
+def subject_figures(subject: str = "built-in") -> dict:
+    """A subject's segment figures: the built-in one's (``subject1.json``) or an added subject's
+    (``data.subjects``)."""
+    if subject == "built-in":
+        return json.loads(FIGURES.read_text())
+    from gaitpredict.data import subjects
+
+    return subjects.figures(subject)
 
 
 def _v(x) -> str:
@@ -127,9 +144,9 @@ ADDED_MASS_DENSITY = 2000.0
 
 def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None, figures: dict | None = None,
                changes: BodyChanges = BodyChanges()) -> str:
-    """MJCF text of the skeleton of ``figures`` (default: the built-in subject's, ``subject1.json``),
-    with a condition's soles and added masses (``changes``)."""
-    fig = figures if figures is not None else subject_figures()
+    """MJCF text of the skeleton of ``figures`` (default: those of ``cfg.subject``), with a
+    condition's soles and added masses (``changes``)."""
+    fig = figures if figures is not None else subject_figures(cfg.subject)
     B = fig["bodies"]
     contacts = contacts or fig["contacts"]
     r_foot = cfg.foot_sphere_radius_m

@@ -28,11 +28,12 @@ def make_envs(task: str, clips: str, cfg: EnvConfig, n_env: int) -> list:
         from gaitpredict.policy.toy import ToyTrackingEnv
 
         return [ToyTrackingEnv() for _ in range(n_env)]
-    from gaitpredict.curves.curveset import default_library, select
+    from gaitpredict.curves.curveset import select
+    from gaitpredict.data.subjects import library
     from gaitpredict.policy.env import ImitationEnv
     from gaitpredict.sim.simulator import Simulator
 
-    curves = select(default_library(), clips)
+    curves = select(library(cfg.sim.model.subject), clips)
     return [ImitationEnv(curves, cfg, sim) for sim in Simulator.group(cfg.sim, n_env)]
 
 

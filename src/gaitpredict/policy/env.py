@@ -117,9 +117,11 @@ class ImitationEnv(gym.Env):
 
     def __init__(self, curves: list[CurveSet] | None = None, cfg: EnvConfig = EnvConfig(), sim: Simulator | None = None):
         if curves is None:
-            from gaitpredict.curves.curveset import default_library, select
+            from gaitpredict.curves.curveset import select
+            from gaitpredict.data.subjects import library
 
-            curves = select(default_library(), "1-8")
+            lib = library(cfg.sim.model.subject)
+            curves = select(lib, f"1-{min(8, len(lib))}")
         self.cfg = cfg
         self.curves = curves
         self.sim = Simulator(cfg.sim) if sim is None else sim
@@ -127,7 +129,7 @@ class ImitationEnv(gym.Env):
         self.torque_norm = R.torque_norm(self.sim.model)
         self.ee_ids = R.end_effector_ids(self.sim.model)
         self.body_weight_n = realism.body_weight_n(self.sim.model)
-        self.stance = R.StancePhases(cfg.sim.contact_threshold_n / self.body_weight_n)
+        self.stance = R.StancePhases(cfg.sim.contact_threshold_n / self.body_weight_n, cfg.sim.model.subject)
         self._grf = np.empty((cfg.sim.control_substeps, 2))
         n = self.sim.obs_size
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float64)

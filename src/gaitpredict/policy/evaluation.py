@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaitpredict.curves.curveset import default_library
 from gaitpredict.sim import realism
 from gaitpredict.sim.condition import ConditionConfig, JointStop
 from gaitpredict.sim.config import SimConfig
@@ -35,7 +34,9 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
 
     from gaitpredict.curves.modification import clip_offsets
 
-    library = library or default_library()
+    from gaitpredict.data.subjects import library as subject_library
+
+    library = library or subject_library(cfg.model.subject)
     brace = () if knee_brace_deg is None else (JointStop("knee_angle_r", min_deg=-knee_brace_deg),)
     sim = Simulator(replace(cfg, condition=ConditionConfig(stops=brace)))
     rows = []
@@ -53,7 +54,8 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
         if knee_brace_deg is not None:
             knee = r.peak_knee_flexion_deg("r")
             row["knee_peak_r_deg"] = round(float(knee.max()), 2) if knee.size else None
-        real = realism.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model)
+        real = realism.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model,
+                                subject=cfg.model.subject)
         row["human_like"] = real["human_like"]
         row["realism"] = real
         rows.append(row)

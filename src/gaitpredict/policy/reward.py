@@ -125,10 +125,12 @@ class StancePhases:
 
     SAMPLES = 200
 
-    def __init__(self, threshold_bw: float):
+    def __init__(self, threshold_bw: float, subject: str = "built-in"):
         from gaitpredict.sim import realism
 
-        g = realism.measured_grf_bw()
+        # a subject without measured GRF takes the C0 cycles' stance phases
+        g = realism.measured_grf_bw(subject)
+        g = realism.measured_grf_bw() if g is None else g
         x = np.linspace(0.0, 1.0, g.shape[0])
         right = np.interp((np.arange(self.SAMPLES) + 0.5) / self.SAMPLES, x, g) > threshold_bw
         self.table = np.stack([right, np.roll(right, self.SAMPLES // 2)], axis=1)

@@ -10,7 +10,7 @@ import numpy as np
 
 from gaitpredict import config as config_util
 from gaitpredict.config import Rule, between, checked, one_of
-from gaitpredict.curves.curveset import CurveSet, default_library
+from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.curves.modification import ModificationSpace, clip_offsets, stiff_knee
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
@@ -52,13 +52,11 @@ class ScenarioConfig:
     start_phase: float = 0.0
 
 
-def load_reference(ref: str) -> CurveSet:
-    if ref.endswith(".npz"):
-        return CurveSet.load(ref)
-    for c in default_library():
-        if c.name == ref:
-            return c
-    raise GaitError(f"reference {ref!r}: not a library cycle (C0-1..C0-11) nor a CurveSet .npz")
+def load_reference(ref: str, subject: str = "built-in") -> CurveSet:
+    """A cycle of the subject's library by name ("C0-1" ..) or a CurveSet .npz (``data.subjects``)."""
+    from gaitpredict.data.subjects import resolve_reference
+
+    return resolve_reference(ref, subject)
 
 
 #: The simulator's observation and action sizes (``Simulator.obs_size``, the 23 actuated joints).
@@ -85,7 +83,8 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
         for name, (low, high) in cfg.sim.condition.limits_deg().items():
             if name in names:
                 sl = space.control_slice(name)
-                vec[sl] = np.clip(clip_offsets(load_reference(cfg.reference), name, low, high), lo[sl], hi[sl])
+                ref = load_reference(cfg.reference, cfg.sim.model.subject)
+                vec[sl] = np.clip(clip_offsets(ref, name, low, high), lo[sl], hi[sl])
     return vec
 
 
@@ -94,7 +93,7 @@ def held_reference(cfg: ScenarioConfig) -> CurveSet:
     coordinate outside the modification space has its curve clipped into its stops (the search
     cannot move it, and a servo should not pull against the device); those inside the space start
     clipped through ``start_vector``."""
-    ref = load_reference(cfg.reference)
+    ref = load_reference(cfg.reference, cfg.sim.model.subject)
     space = {c.name for c in cfg.space.coordinates}
     held = {n: lim for n, lim in cfg.sim.condition.limits_deg().items() if n not in space}
     if cfg.start != "within_stops" or not held:

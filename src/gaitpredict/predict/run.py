@@ -371,7 +371,7 @@ class PredictionRun:
             "robust_phases": self.cfg.robust_phases,
             "realism": realism.summary(rollout, ctx.reference, threshold_n=scen.sim.contact_threshold_n,
                                        skip=max(rollout.cycles_completed - objective.scored_cycles, 0),
-                                       model=ctx.sim.model),
+                                       model=ctx.sim.model, subject=scen.sim.model.subject),
         }
         write_json(self.run_dir / "prediction.json", pred)
         if not reproduced:

@@ -46,13 +46,11 @@ def _table(rows: list[dict], fmt: str = "{:.2f}") -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def measured_grf() -> np.ndarray | None:
-    """The measured right-foot vertical GRF of every C0 cycle (body weights), for the GRF plot."""
-    path = realism.MEASURED_GRF_FILE
-    if not path.is_file():
-        return None
-    with np.load(path, allow_pickle=False) as z:
-        return z["grf"]
+def measured_grf(subject: str = "built-in") -> np.ndarray | None:
+    """The measured right-foot vertical GRF of every C0 cycle of the subject (body weights), for the GRF plot."""
+    from gaitpredict.data import subjects
+
+    return subjects.measured_grf_bw(subject)
 
 
 def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
@@ -64,7 +62,7 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
     rob = E.load_json(run_dir / "robustness.json") if (run_dir / "robustness.json").is_file() else None
     check_writable(run_dir)
     rollout = _read(run_dir / "best_rollout.npz", Rollout.load)
-    reference = E.load_reference(cfg.scenario.reference)
+    reference = E.load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject)
     fig_dir = run_dir / "figures"
     fig_dir.mkdir(exist_ok=True)
     scen = cfg.scenario
@@ -99,11 +97,12 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
         grid = np.linspace(0, 1, 101)
         s = np.linspace(0, 1, g.shape[0])
         sim_bw = np.stack([np.interp(grid, s, g[:, 0]), np.interp(grid, s, g[:, 1])], axis=1)
-        figures.append((plots.plot_grf(sim_bw, measured_grf(), fig_dir / "grf.png"),
+        figures.append((plots.plot_grf(sim_bw, measured_grf(scen.sim.model.subject), fig_dir / "grf.png"),
                         "Vertical ground reaction force over the gait cycle: simulated vs measured (C0, right foot)"))
     scored = scen.objective.scored_cycles
     real = pred.get("realism") or realism.summary(rollout, reference, threshold_n=scen.sim.contact_threshold_n,
-                                                  skip=max(rollout.cycles_completed - scored, 0), model=model)
+                                                  skip=max(rollout.cycles_completed - scored, 0), model=model,
+                                                  subject=scen.sim.model.subject)
     real_rows = realism_rows(real)
     if SHIPPED_TRAINING_CURVE.is_file() and cfg.scenario.policy == "shipped":
         figures.append((SHIPPED_TRAINING_CURVE, "Training curves of the shipped policy"))

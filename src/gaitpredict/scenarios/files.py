@@ -76,7 +76,7 @@ def load(spec: str, assignments: list[str] = ()) -> tuple[Scenario, str]:
         compile_scenario(scenario)
     except ConfigError as exc:
         raise GaitError(f"{path}: {exc}") from None
-    for key, check in (("reference", load_reference), ("policy", load_policy)):
+    for key, check in (("reference", lambda ref: load_reference(ref, scenario.subject)), ("policy", load_policy)):
         try:
             check(getattr(scenario, key))
         except GaitError as exc:

@@ -195,7 +195,7 @@ class Search:
             raise ConfigError(f"search.coordinates: {', '.join(twice)} listed twice")
 
 
-@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=one_of("built-in"), cycles=between(1, 100),
+@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=skeleton.ModelConfig.__rules__["subject"], cycles=between(1, 100),
          scored_cycles=at_least(1), start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
@@ -206,7 +206,8 @@ class Scenario:
     description: str = ""
     #: A built-in library cycle ("C0-1" .. "C0-11") or a CurveSet .npz.
     reference: str = "C0-1"
-    #: Whose body is simulated: "built-in" (the C0 subject of Falisse et al. 2019).
+    #: Whose body is simulated and whose cycles ``reference`` names: "built-in" (the C0 subject of
+    #: Falisse et al. 2019) or a subject added with ``gaitpredict subject add``.
     subject: str = "built-in"
     #: "shipped" or a policy .npz.
     policy: str = "shipped"
@@ -221,10 +222,10 @@ class Scenario:
     search: Search
 
 
-def check_against_model(condition: ConditionConfig) -> None:
+def check_against_model(condition: ConditionConfig, subject: str = "built-in") -> None:
     """A one-line ConfigError for a stop or lock that leaves a joint no room within the model's
     range of motion."""
-    model = skeleton.load_model()
+    model = skeleton.load_model(skeleton.ModelConfig(subject=subject))
     for name, (lo, hi) in condition.limits_deg().items():
         mlo, mhi = (math.degrees(v) for v in model.joint(name).range)
         kind = "lock" if lo == hi else "stop"
@@ -267,7 +268,7 @@ def objective_config(scenario: Scenario) -> O.ObjectiveConfig:
         terms.append(O.Term("flight", obj.flight.weight, (("threshold_n", obj.flight.threshold_n),
                                                            ("tolerance_pct", obj.flight.tolerance_pct))))
     if obj.grf_peak.weight:
-        bw = body_weight_n(skeleton.load_model(skeleton.ModelConfig(), scenario.condition.body()))
+        bw = body_weight_n(skeleton.load_model(skeleton.ModelConfig(subject=scenario.subject), scenario.condition.body()))
         terms.append(O.Term("grf_peak", obj.grf_peak.weight, (("body_weight_n", bw), ("limit_bw", obj.grf_peak.limit_bw))))
     return O.ObjectiveConfig(terms=tuple(terms), cycles=scenario.cycles,
                              scored_cycles=min(scenario.scored_cycles, scenario.cycles))
@@ -275,11 +276,11 @@ def objective_config(scenario: Scenario) -> O.ObjectiveConfig:
 
 def compile_scenario(scenario: Scenario) -> PredictConfig:
     """The prediction run's config."""
-    check_against_model(scenario.condition)
+    check_against_model(scenario.condition, scenario.subject)
     s = scenario.search
     space = ModificationSpace(tuple(CoordinateBounds(c.name, float(c.low), float(c.high)) for c in s.coordinates),
                               phase_shift=s.phase_shift, max_phase_shift=s.max_phase_shift)
-    scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=SimConfig(condition=scenario.condition),
+    scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition),
                           objective=objective_config(scenario), reference=scenario.reference, policy=scenario.policy,
                           space=space, start=s.start, start_phase=scenario.start_phase)
     return PredictConfig(scenario=scen, **{k: getattr(s, k) for k in SEARCH_FIELDS})  # Search checked them

@@ -24,7 +24,6 @@ of a human-like walk (``LIMITS``).
 from __future__ import annotations
 
 from functools import lru_cache
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -37,18 +36,16 @@ SAMPLES = 101
 LIMITS = {"flight_pct": ("max", 0.5), "double_support_pct": ("range", (15.0, 30.0)), "grf_p95_bw": ("max", 1.6),
           "grf_corr_r": ("min", 0.9), "onsets_r": ("max", 1), "onsets_l": ("max", 1),
           "joint_rms_mean_deg": ("max", 3.0), "joint_rms_max_deg": ("max", 6.0)}
-MEASURED_GRF_FILE = Path(__file__).parents[1] / "curves" / "library" / "grf_vertical_bw.npz"
 
 
-@lru_cache(maxsize=1)
-def measured_grf_bw() -> np.ndarray | None:
-    """Mean measured right-foot vertical GRF over the C0 cycles (SAMPLES,), body weights; None
-    when the library has none."""
-    if not MEASURED_GRF_FILE.is_file():
-        return None
-    with np.load(MEASURED_GRF_FILE, allow_pickle=False) as z:
-        g = np.asarray(z["grf"], dtype=float)
-    return _resample(g.mean(axis=0))
+@lru_cache(maxsize=8)
+def measured_grf_bw(subject: str = "built-in") -> np.ndarray | None:
+    """Mean measured right-foot vertical GRF over the subject's cycles (SAMPLES,), body weights;
+    None when the subject has none (``data.subjects``)."""
+    from gaitpredict.data import subjects
+
+    g = subjects.measured_grf_bw(subject)
+    return None if g is None else _resample(g.mean(axis=0))
 
 
 def _resample(y: np.ndarray) -> np.ndarray:
@@ -84,13 +81,15 @@ def _foot_x(model: mujoco.MjModel, qpos: np.ndarray, steps: list[int]) -> np.nda
     return out
 
 
-def cycle_measures(rollout, *, threshold_n: float = 20.0, model: mujoco.MjModel | None = None) -> list[dict]:
-    """The realism measures of every completed gait cycle of ``rollout`` (module docstring)."""
-    model = model or skeleton.load_model()
+def cycle_measures(rollout, *, threshold_n: float = 20.0, model: mujoco.MjModel | None = None,
+                   subject: str = "built-in") -> list[dict]:
+    """The realism measures of every completed gait cycle of ``rollout`` (module docstring), the
+    GRF against ``subject``'s measured one."""
+    model = model or skeleton.load_model(skeleton.ModelConfig(subject=subject))
     bw = body_weight_n(model)
     grf = rollout.grf_vertical_n / bw
     contact = rollout.grf_vertical_n > threshold_n
-    measured = measured_grf_bw()
+    measured = measured_grf_bw(subject)
     dt = rollout.dt_s
     strikes_l = np.array(rollout.heel_strikes_s["l"])
     rows = []
@@ -153,10 +152,11 @@ def joint_rms_deg(rollout, curves, skip: int = 0) -> dict[str, float] | None:
     return {name: float(e) for name, e in zip(C.ACTUATED, err)}
 
 
-def summary(rollout, curves=None, *, threshold_n: float = 20.0, skip: int = 2, model=None) -> dict:
+def summary(rollout, curves=None, *, threshold_n: float = 20.0, skip: int = 2, model=None,
+            subject: str = "built-in") -> dict:
     """Per-cycle measures (after the first ``skip`` cycles, the start's transient), their worst
     and mean, the joint RMS at matched phase and whether every limit of ``LIMITS`` holds."""
-    rows = cycle_measures(rollout, threshold_n=threshold_n, model=model)[skip:]
+    rows = cycle_measures(rollout, threshold_n=threshold_n, model=model, subject=subject)[skip:]
     out: dict = {"cycles": [{k: round(v, 4) if isinstance(v, float) else v for k, v in r.items()} for r in rows]}
     if not rows:
         out["human_like"] = False

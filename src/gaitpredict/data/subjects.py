@@ -1,0 +1,168 @@
+"""Subjects: whose body is simulated and which gait cycles it tracks, resolved by name.
+
+``built-in`` is the C0 subject of Falisse et al. (2019): ``model/subject1.json`` and the library in
+``curves/library/``. Any other name is a directory in the data cache written by
+``gaitpredict subject add`` (``data.subject_build``)::
+
+    <cache>/subjects/NAME/subject.json        provenance (files and sha256), cycles, fit errors, notes
+                          figures.json        segment figures read from the .osim (``model.osim``)
+                          model.xml           the MuJoCo skeleton written from them
+                          library/C0-k.npz    the fitted cycles (CurveSet), k = 1..n
+                          library/grf_vertical_bw.npz   measured right-foot vertical GRF per cycle (BW)
+
+Every place that used the built-in skeleton or library asks here (``figures``, ``library``,
+``measured_grf_bw``): ``ModelConfig.subject`` carries the name through every config.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict.errors import GaitError
+
+BUILT_IN = "built-in"
+#: A subject's name names its directory: a letter or digit, then letters, digits, "_" and "-".
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+NAME_EXPECTED = "built-in or a name of letters, digits, '_' and '-' (at most 64, starting with a letter or digit)"
+
+
+def valid_name(name: str) -> bool:
+    return isinstance(name, str) and (name == BUILT_IN or NAME_PATTERN.fullmatch(name) is not None)
+
+
+def check_name(name: str) -> str:
+    """``name`` if it can name a subject (no path separators, no ``..``), else a one-line GaitError."""
+    if not valid_name(name):
+        raise GaitError(f"subject name {name!r}: expected {NAME_EXPECTED}")
+    return name
+
+
+def root_dir(root: Path | None = None) -> Path:
+    """Where subjects live: ``$GAITPREDICT_SUBJECTS`` if set (a data cache shared read-only, say),
+    else ``<data cache>/subjects``."""
+    import os
+
+    from gaitpredict.data.registry import cache_dir
+
+    if root is None and os.environ.get("GAITPREDICT_SUBJECTS"):
+        return Path(os.environ["GAITPREDICT_SUBJECTS"])
+    return (root or cache_dir()) / "subjects"
+
+
+def subject_dir(name: str, *, root: Path | None = None) -> Path:
+    if check_name(name) == BUILT_IN:
+        raise GaitError("the built-in subject has no directory in the data cache")
+    return root_dir(root) / name
+
+
+def names(*, root: Path | None = None) -> list[str]:
+    """The subjects in the data cache (directories holding a subject.json), sorted."""
+    d = root_dir(root)
+    if not d.is_dir():
+        return []
+    return sorted(p.name for p in d.iterdir() if valid_name(p.name) and (p / "subject.json").is_file())
+
+
+def _existing(name: str, root: Path | None) -> Path:
+    d = subject_dir(name, root=root)
+    if not (d / "subject.json").is_file():
+        have = names(root=root)
+        raise GaitError(f"subject {name!r}: not in the data cache ({d}); add it with: gaitpredict subject add "
+                        f"{name} --model MODEL.osim --trials TRIAL.mot (subjects there: {', '.join(have) or 'none'})")
+    return d
+
+
+def _json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GaitError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+    except json.JSONDecodeError as exc:
+        raise GaitError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(data, dict):
+        raise GaitError(f"{path}: expected a JSON object")
+    return data
+
+
+def info(name: str, *, root: Path | None = None) -> dict:
+    """The subject's ``subject.json`` (provenance, cycles, fit errors, notes)."""
+    if check_name(name) == BUILT_IN:
+        from gaitpredict.curves.curveset import default_library
+
+        return {"name": BUILT_IN, "model": "subject1 (Falisse et al. 2019), model/subject1.json",
+                "cycles": [{"name": c.name, "stride_time_s": c.stride_time_s, "stride_length_m": c.stride_length_m}
+                           for c in default_library()], "notes": []}
+    return _json(_existing(name, root) / "subject.json")
+
+
+def figures(name: str = BUILT_IN, *, root: Path | None = None) -> dict:
+    """The subject's segment figures (``skeleton.build_mjcf``'s input)."""
+    if check_name(name) == BUILT_IN:
+        from gaitpredict.model import skeleton
+
+        return json.loads(skeleton.FIGURES.read_text())
+    path = _existing(name, root) / "figures.json"
+    fig = _json(path)
+    if not isinstance(fig.get("bodies"), dict) or not isinstance(fig.get("contacts"), dict):
+        raise GaitError(f"{path}: expected segment figures with 'bodies' and 'contacts' (gaitpredict model build)")
+    return fig
+
+
+def library(name: str = BUILT_IN, *, root: Path | None = None) -> list:
+    """The subject's cycle library: CurveSets ``C0-1`` .. ``C0-n``, in order."""
+    from gaitpredict import coordinates as C
+    from gaitpredict.curves.curveset import CurveSet, default_library
+
+    if check_name(name) == BUILT_IN:
+        return default_library()
+    lib = _existing(name, root) / "library"
+    files = sorted(lib.glob("C0-*.npz"), key=lambda p: int(p.stem.split("-")[1]) if p.stem.split("-")[1].isdigit() else 0)
+    if not files:
+        raise GaitError(f"{lib}: no cycles (C0-1.npz, ...); add the subject again with gaitpredict subject add")
+    sets = [CurveSet.load(f) for f in files]
+    for f, s in zip(files, sets):
+        if s.coordinate_names != C.COORDINATES:
+            raise GaitError(f"{f}: its coordinates do not match the skeleton's")
+    return sets
+
+
+def measured_grf_file(name: str = BUILT_IN, *, root: Path | None = None) -> Path:
+    if check_name(name) == BUILT_IN:
+        from gaitpredict.curves.curveset import LIBRARY_DIR
+
+        return LIBRARY_DIR / "grf_vertical_bw.npz"
+    return _existing(name, root) / "library" / "grf_vertical_bw.npz"
+
+
+def measured_grf_bw(name: str = BUILT_IN, *, root: Path | None = None) -> np.ndarray | None:
+    """Measured right-foot vertical GRF of the subject's cycles, (k x samples) body weights over
+    each cycle from right heel strike; None when the subject has none."""
+    path = measured_grf_file(name, root=root)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            g = np.asarray(z["grf"], dtype=float)
+    except (OSError, ValueError, KeyError) as exc:
+        raise GaitError(f"{path}: cannot read the measured GRF ({exc})") from None
+    if g.ndim != 2 or g.shape[0] == 0 or not np.all(np.isfinite(g)):
+        raise GaitError(f"{path}: expected a (cycles x samples) array of finite forces, found shape {g.shape}")
+    return g
+
+
+def resolve_reference(ref: str, name: str = BUILT_IN):
+    """A library cycle of the subject by name (``C0-1`` ..), or a CurveSet .npz path."""
+    from gaitpredict.curves.curveset import CurveSet
+
+    if ref.endswith(".npz"):
+        return CurveSet.load(ref)
+    lib = library(name)
+    for c in lib:
+        if c.name == ref:
+            return c
+    who = "" if name == BUILT_IN else f" of subject {name}"
+    raise GaitError(f"reference {ref!r}: not a library cycle{who} ({lib[0].name}..{lib[-1].name}) nor a CurveSet .npz")
