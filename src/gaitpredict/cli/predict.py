@@ -48,7 +48,8 @@ def cmd_predict(args) -> int:
     args.address = cfg.ray_address if args.address is None else args.address
     from gaitpredict.predict.evaluate import load_policy, load_reference
 
-    load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject)  # bad references and policies fail here, before any work
+    # bad references and policies fail here, before any work
+    load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject)
     load_policy(cfg.scenario.policy)
     run = R.PredictionRun(cfg, run_dir)
     check_writable(run_dir)

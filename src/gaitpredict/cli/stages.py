@@ -108,8 +108,8 @@ def _realism_columns(real: dict) -> dict:
 
 
 def cmd_evaluate_policy(args) -> int:
-    from gaitpredict.policy.evaluation import evaluate_policy
     from gaitpredict import config as config_util
+    from gaitpredict.policy.evaluation import evaluate_policy
     from gaitpredict.sim.config import SimConfig
 
     tables = {}

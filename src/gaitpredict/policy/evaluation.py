@@ -33,7 +33,6 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
     from dataclasses import replace
 
     from gaitpredict.curves.modification import clip_offsets
-
     from gaitpredict.data.subjects import library as subject_library
 
     library = library or subject_library(cfg.model.subject)

@@ -195,7 +195,8 @@ class Search:
             raise ConfigError(f"search.coordinates: {', '.join(twice)} listed twice")
 
 
-@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=skeleton.ModelConfig.__rules__["subject"], cycles=between(1, 100),
+@checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=skeleton.ModelConfig.__rules__["subject"],
+         cycles=between(1, 100),
          scored_cycles=at_least(1), start_phase=between(0.0, 1.0, high_open=True))
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
@@ -280,7 +281,8 @@ def compile_scenario(scenario: Scenario) -> PredictConfig:
     s = scenario.search
     space = ModificationSpace(tuple(CoordinateBounds(c.name, float(c.low), float(c.high)) for c in s.coordinates),
                               phase_shift=s.phase_shift, max_phase_shift=s.max_phase_shift)
-    scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition),
+    sim = SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition)
+    scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=sim,
                           objective=objective_config(scenario), reference=scenario.reference, policy=scenario.policy,
                           space=space, start=s.start, start_phase=scenario.start_phase)
     return PredictConfig(scenario=scen, **{k: getattr(s, k) for k in SEARCH_FIELDS})  # Search checked them
