@@ -66,6 +66,8 @@ DOCUMENTED = {
     ("Scenario", "description", ""): "no description",
     **{("Scenario", k, "wrong"): "a path, checked before any work" for k in ("reference", "policy")},
     ("Scenario", "start_phase", 0): "phase 0: right heel strike",
+    **{(c, "subject", "wrong"): "a subject's name, looked up where it is loaded (data.subjects)"
+       for c in ("Scenario", "ModelConfig")},
     ("SimConfig", "max_correction_rad", 0): "0: the policy's corrections are cut to nothing",
     ("SimConfig", "min_swing_s", 0): "any lift-off counts before a heel strike",
     ("SimConfig", "min_pelvis_height_m", 0): "no fall by pelvis height",

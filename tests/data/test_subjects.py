@@ -179,3 +179,31 @@ def test_scenario_subject_and_cli(store, capsys, tmp_path):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bad.osim:1: malformed XML" in err
     assert sorted(p.name for p in store["root"].iterdir()) == ["walker"]  # no half subject left behind
+
+
+def test_train_and_evaluate_policy_take_the_subject(store, monkeypatch, tmp_path, capsys):
+    from gaitpredict.policy import ppo
+
+    seen = {}
+
+    class FakeTrainer:
+        def __init__(self, cfg, run_dir):
+            seen["cfg"], seen["run_dir"] = cfg, run_dir
+
+        def train(self, resume=False):
+            return None
+
+    monkeypatch.setattr(ppo, "Trainer", FakeTrainer)
+    assert main(["train", "--subject", "walker", "--init", "shipped", "--run-dir", str(tmp_path / "ft")]) == 0
+    cfg = seen["cfg"]
+    assert cfg.env.sim.model.subject == "walker" and cfg.clips == "1-2"  # every cycle of the subject
+    assert cfg.init_from == "shipped" and cfg.learning_rate == 1e-4 and cfg.env.variation_share == 0.5
+    assert main(["train", "--subject", "walker", "--init", "shipped", "--set", "learning_rate=0.0003",
+                 "--run-dir", str(tmp_path / "ft2")]) == 0
+    assert seen["cfg"].learning_rate == 3e-4  # --set wins over the fine-tuning defaults
+    assert main(["train", "--run-dir", str(tmp_path / "c0")]) == 0
+    assert seen["cfg"].env.sim.model.subject == "built-in" and seen["cfg"].clips == "1-8" and seen["cfg"].init_from == ""
+    capsys.readouterr()
+    assert main(["evaluate-policy", "shipped", "--subject", "walker", "--cycles", "1", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert [r["cycle"] for r in table["rows"]] == ["C0-1", "C0-2"]

@@ -77,7 +77,7 @@ def cmd_train(args) -> int:
                             "--subject and --init start a new run")
     else:
         cfg = PPOConfig(clips=args.clips or _all_cycles(args.subject), seed=args.seed)
-        init = [] if args.init is None else [f"init_from={args.init}"]
+        init = [] if args.init is None else [f"init_from={args.init}", *FINE_TUNE]
         cfg = config_util.override(cfg, [f"env.sim.model.subject={args.subject}"] + init + steps + args.set)
         who = "" if args.subject == "built-in" else f"{args.subject}-"
         run_dir = Path(args.run_dir or f"runs/train-{who}{cfg.clips}-seed{cfg.seed}")
@@ -87,6 +87,13 @@ def cmd_train(args) -> int:
     Trainer(cfg, run_dir).train(resume=bool(args.resume))
     print(f"policy: {run_dir / 'policy.npz'}")
     return 0
+
+
+#: ``train --init``: fine-tuning a walking policy, as the shipped policy's own later stages were
+#: (docs/subjects.md): a lower learning rate, the action noise of a trained policy, the body and
+#: reference variation of the general controller, and a budget of about 20 minutes on 2 cores.
+FINE_TUNE = ("learning_rate=0.0001", "log_std_init=-1.8", "log_std_final=-2.0", "env.variation_share=0.5",
+             "total_steps=4000000", "checkpoint_every_s=60")
 
 
 def _all_cycles(subject: str) -> str:

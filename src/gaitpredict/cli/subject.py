@@ -26,7 +26,8 @@ def cmd_subject_add(args) -> int:
 def cmd_subject_list(args) -> int:
     from gaitpredict.data import subjects
 
-    rows = [{"name": subjects.BUILT_IN, "model": "subject1 (Falisse et al. 2019)", "mass_kg": "62.00",
+    built_in = subjects.figures(subjects.BUILT_IN)["total_mass_kg"]
+    rows = [{"name": subjects.BUILT_IN, "model": "subject1 (Falisse et al. 2019)", "mass_kg": f"{built_in:.2f}",
              "cycles": len(subjects.library(subjects.BUILT_IN)), "where": "built in"}]
     for name in subjects.names():
         rec = subjects.info(name)

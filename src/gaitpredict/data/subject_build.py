@@ -128,10 +128,15 @@ def _cycles(path: Path, cmap, model, figures, forces, notes: list[str]) -> list:
 
     out = []
     bw = float(figures["total_mass_kg"]) * GRAVITY
-    for clip in readers.read_any(path, coordinate_map=cmap):
+    clips = readers.read_any(path, coordinate_map=cmap)
+    for clip in clips:
+        if clip.info.stride_time_s is not None:  # one time-normalised cycle (Falisse's .mat)
+            out.append((preprocess.cycle_from_segment(clip, 0, len(clip.time) - 1), float(clip.time[0]),
+                        float(clip.time[-1])))
+            continue
         strikes = _strikes(clip, forces, notes)
         if len(strikes) < 2:
-            if len(readers.read_any(path, coordinate_map=cmap)) == 1 and preprocess.single_cycle(clip):
+            if len(clips) == 1 and preprocess.single_cycle(clip):
                 strikes = np.array([0, len(clip.time) - 1])
                 notes.append(f"{path.name}: holds a single gait cycle: used whole")
             else:
