@@ -25,6 +25,9 @@ import numpy as np
 from gaitpredict.errors import GaitError
 
 BUILT_IN = "built-in"
+#: The built-in subject's figures (``model.skeleton.FIGURES``; named here, not imported: the
+#: skeleton asks this module for every other subject's).
+BUILT_IN_FIGURES = Path(__file__).parents[1] / "model" / "subject1.json"
 #: A subject's name names its directory: a letter or digit, then letters, digits, "_" and "-".
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 NAME_EXPECTED = "built-in or a name of letters, digits, '_' and '-' (at most 64, starting with a letter or digit)"
@@ -102,9 +105,7 @@ def info(name: str, *, root: Path | None = None) -> dict:
 def figures(name: str = BUILT_IN, *, root: Path | None = None) -> dict:
     """The subject's segment figures (``skeleton.build_mjcf``'s input)."""
     if check_name(name) == BUILT_IN:
-        from gaitpredict.model import skeleton
-
-        return json.loads(skeleton.FIGURES.read_text())
+        return json.loads(BUILT_IN_FIGURES.read_text())
     path = _existing(name, root) / "figures.json"
     fig = _json(path)
     if not isinstance(fig.get("bodies"), dict) or not isinstance(fig.get("contacts"), dict):
