@@ -74,7 +74,7 @@ def load(spec: str, assignments: list[str] = ()) -> tuple[Scenario, str]:
     try:
         scenario = config_util.override(scenario, list(assignments))
         compile_scenario(scenario)
-    except ConfigError as exc:
+    except GaitError as exc:  # a bad field, or a subject that is not there
         raise GaitError(f"{path}: {exc}") from None
     for key, check in (("reference", lambda ref: load_reference(ref, scenario.subject)), ("policy", load_policy)):
         try:
