@@ -51,6 +51,14 @@ def test_a_read_only_run_directory_is_refused_before_any_work(tmp_path):
         run.chmod(0o700)
 
 
+def test_a_run_recorded_before_the_subject_field_keeps_its_hash():
+    old = {"env": {"sim": {"model": {"kp_hip": 600.0}}}, "seed": 1}
+    new = {"env": {"sim": {"model": {"kp_hip": 600.0, "subject": "built-in"}}}, "seed": 1}
+    assert rundir.problem_hash(old) == rundir.problem_hash(new)
+    other = {"env": {"sim": {"model": {"kp_hip": 600.0, "subject": "opensim-gait2392"}}}, "seed": 1}
+    assert rundir.problem_hash(other) != rundir.problem_hash(old)
+
+
 def test_problem_hash_ignores_the_free_fields():
     a = rundir.problem_hash({"seed": 1, "max_minutes": 10}, free=("max_minutes",))
     assert a == rundir.problem_hash({"max_minutes": 90, "seed": 1}, free=("max_minutes",))

@@ -99,10 +99,23 @@ def check_writable(run_dir: str | Path) -> Path:
     return run_dir
 
 
+#: Fields added to the configs after runs were recorded without them, with the value those runs
+#: had: at that value they are left out of the hash, so such a run still resumes.
+ADDED_FIELDS = {"subject": "built-in"}
+
+
+def _without_added(v):
+    if isinstance(v, dict):
+        return {k: _without_added(x) for k, x in v.items() if not (k in ADDED_FIELDS and x == ADDED_FIELDS[k])}
+    if isinstance(v, list):
+        return [_without_added(x) for x in v]
+    return v
+
+
 def problem_hash(cfg_dict: dict, *, free: tuple[str, ...] = ()) -> str:
     """sha256 of a config (``config.to_dict`` output) without its top-level ``free`` fields: what
     defines the problem, which a resumed run must not change."""
-    kept = {k: v for k, v in cfg_dict.items() if k not in free}
+    kept = _without_added({k: v for k, v in cfg_dict.items() if k not in free})
     return hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
 
 

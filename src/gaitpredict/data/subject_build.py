@@ -89,6 +89,8 @@ def heel_velocity_m_s(model, clip, strikes: np.ndarray) -> np.ndarray:
 def over_ground(clip, model, strikes: np.ndarray):
     """The clip with the pelvis carried with a treadmill's belt (module docstring, step 4), and
     the note saying so; unchanged (note None) over ground."""
+    if not {"pelvis_tx", "pelvis_tz"} <= set(clip.info.coordinate_names):
+        return clip, None  # cutting the cycle says what is missing
     v = heel_velocity_m_s(model, clip, strikes)
     speed = float(np.linalg.norm(v))
     if speed < TREADMILL_M_S:
