@@ -207,3 +207,23 @@ def test_train_and_evaluate_policy_take_the_subject(store, monkeypatch, tmp_path
     assert main(["evaluate-policy", "shipped", "--subject", "walker", "--cycles", "1", "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert [r["cycle"] for r in table["rows"]] == ["C0-1", "C0-2"]
+
+
+def test_opensim_tutorial_subject(tmp_path, monkeypatch, capsys):
+    """OpenSim's gait tutorial subject (the opensim-gait2392 dataset), through the command line."""
+    from tests.model.test_osim import _cache_file
+
+    files = {n: _cache_file("opensim-gait2392", n) for n in ("subject01_simbody.osim", "subject01_walk1_ik.mot",
+                                                            "subject01_walk1_grf.mot", "subject01_walk1_grf.xml")}
+    monkeypatch.setenv("GAITPREDICT_SUBJECTS", str(tmp_path))
+    assert main(["subject", "add", "s01", "--model", str(files["subject01_simbody.osim"]),
+                 "--trials", str(files["subject01_walk1_ik.mot"]), "--grf", str(files["subject01_walk1_grf.mot"]),
+                 "--loads", str(files["subject01_walk1_grf.xml"]), "--fit-evaluations", "30", "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "72.60 kg (72.60 kg in MuJoCo), 2 cycle(s)" in out
+    rec = subjects.info("s01")
+    assert [(c["start_s"], c["end_s"]) for c in rec["cycles"]] == [(0.6167, 1.85), (1.85, 3.05)]
+    assert [c["measured_grf"] for c in rec["cycles"]] == [True, False]
+    for c in rec["cycles"]:  # a treadmill trial: about 0.01 m before the belt is undone
+        assert 1.3 < c["stride_length_m"] < 1.45 and 1.0 < c["speed_m_s"] < 1.25
+    assert any("treadmill trial: the right heel moves at 1.12 m/s" in n for n in rec["notes"])
