@@ -34,8 +34,9 @@ def cmd_predict(args) -> int:
     scenario_files = {}
     if args.resume:
         run_dir = Path(args.resume)
-        if args.scenario or args.seeds is not None:
-            raise GaitError("--resume continues the run's own scenario and seeds; --scenario and --seeds start a new run")
+        if args.scenario or args.seeds is not None or args.subject is not None:
+            raise GaitError("--resume continues the run's own scenario, subject and seeds; --scenario, --subject and "
+                            "--seeds start a new run")
         edits = _resume_edits(args, R.RESUMABLE)
         if (run_dir / SD.SEEDS_FILE).is_file():  # a multi-seed run: every seed's search
             listing = read_json(run_dir / SD.SEEDS_FILE)
@@ -53,6 +54,7 @@ def cmd_predict(args) -> int:
                 R.check_problem(d, cfg)
     else:
         edits = ([f"search.{k}={v}" for k, v in R.FULL.items()] if args.full else []) + list(args.set)
+        edits += [f"subject={args.subject}"] if args.subject is not None else []
         scenario, text = S.load(args.scenario or S.DEFAULT, edits)
         cfg = compile_scenario(scenario)
         scenario_files = {"scenario.toml": text, "scenario_resolved.toml": S.dump(scenario)}
@@ -72,7 +74,8 @@ def cmd_predict(args) -> int:
     args.address = cfg.ray_address if args.address is None else args.address
     from gaitpredict.predict.evaluate import load_policy, load_reference
 
-    load_reference(cfg.scenario.reference)  # bad references and policies fail here, before any work
+    # bad references and policies fail here, before any work
+    load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject)
     load_policy(cfg.scenario.policy)
     print(f"scenario {cfg.scenario.name}: {cfg.scenario.title}")
     ex = executor(args)
@@ -223,6 +226,8 @@ def add_commands(sub) -> None:
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
     p.add_argument("--seeds", type=count(2), default=None, metavar="N",
                    help="N independent searches (seeds s..s+N-1, each in RUN/seed-K) and their consensus")
+    p.add_argument("--subject", default=None, metavar="NAME", help="whose body and cycles (default: the scenario's "
+                   "subject key, built-in unless it says otherwise); the scenario's reference names a cycle of it")
     p.add_argument("--resume", default=None, metavar="RUN")
     p.add_argument("--run-dir", default=None)
     p.add_argument("--robustness-n", type=count(1), default=100)

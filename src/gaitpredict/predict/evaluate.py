@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict.config import Rule, between, checked, one_of
-from gaitpredict.curves.curveset import CurveSet, default_library
+from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.curves.modification import ModificationSpace, clip_offsets, stiff_knee
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
@@ -51,13 +51,11 @@ class ScenarioConfig:
     start_phase: float = 0.0
 
 
-def load_reference(ref: str) -> CurveSet:
-    if ref.endswith(".npz"):
-        return CurveSet.load(ref)
-    for c in default_library():
-        if c.name == ref:
-            return c
-    raise GaitError(f"reference {ref!r}: not a library cycle (C0-1..C0-11) nor a CurveSet .npz")
+def load_reference(ref: str, subject: str = "built-in") -> CurveSet:
+    """A cycle of the subject's library by name ("C0-1" ..) or a CurveSet .npz (``data.subjects``)."""
+    from gaitpredict.data.subjects import resolve_reference
+
+    return resolve_reference(ref, subject)
 
 
 #: The simulator's observation and action sizes (``Simulator.obs_size``, the 23 actuated joints).
@@ -84,7 +82,8 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
         for name, (low, high) in cfg.sim.condition.limits_deg().items():
             if name in names:
                 sl = space.control_slice(name)
-                vec[sl] = np.clip(clip_offsets(load_reference(cfg.reference), name, low, high), lo[sl], hi[sl])
+                ref = load_reference(cfg.reference, cfg.sim.model.subject)
+                vec[sl] = np.clip(clip_offsets(ref, name, low, high), lo[sl], hi[sl])
     return vec
 
 
@@ -93,7 +92,7 @@ def held_reference(cfg: ScenarioConfig) -> CurveSet:
     coordinate outside the modification space has its curve clipped into its stops (the search
     cannot move it, and a servo should not pull against the device); those inside the space start
     clipped through ``start_vector``."""
-    ref = load_reference(cfg.reference)
+    ref = load_reference(cfg.reference, cfg.sim.model.subject)
     space = {c.name for c in cfg.space.coordinates}
     held = {n: lim for n, lim in cfg.sim.condition.limits_deg().items() if n not in space}
     if cfg.start != "within_stops" or not held:
@@ -117,7 +116,7 @@ class Context:
         self.policy = load_policy(cfg.policy)
         self.space = cfg.space
         #: The person's own reference cycle (before any device clips it): what ``preserve`` compares with.
-        self.reference_cycle = reference_cycle(load_reference(cfg.reference))
+        self.reference_cycle = reference_cycle(load_reference(cfg.reference, cfg.sim.model.subject))
 
     def simulate(self, vector: np.ndarray, phase_offset: float = 0.0) -> Rollout:
         curves = self.space.apply(self.reference, vector)

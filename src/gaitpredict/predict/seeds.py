@@ -69,7 +69,7 @@ def consensus(run_dir: Path, *, choice: str = "best") -> dict:
             ctx = ctx or E.Context(cfg.scenario)
             rollout = ctx.simulate(np.array(pred["first_feasible"]["vector"]))
         scen = cfg.scenario
-        ref = reference_cycle(E.load_reference(scen.reference))
+        ref = reference_cycle(E.load_reference(scen.reference, scen.sim.model.subject))
         mean = mean_scored_cycle(rollout, scen.objective.scored_cycles)
         preserve = O.preserve(rollout, reference=ref, exclude=scen.objective.constrained, last=scen.objective.scored_cycles)
         row = {"seed": seed, "dir": d.name, "objective": pred["objective"], "fitness": pred["fitness"],
@@ -91,7 +91,7 @@ def consensus(run_dir: Path, *, choice: str = "best") -> dict:
     if walked:
         stack = np.stack([cycles[i] for i in walked])
         mean = stack.mean(axis=0)
-        ref = reference_cycle(E.load_reference(cfg.scenario.reference))
+        ref = reference_cycle(E.load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject))
         for j, name in enumerate(C.COORDINATES):
             if name == "pelvis_tx":
                 continue
