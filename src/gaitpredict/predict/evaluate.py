@@ -14,6 +14,7 @@ from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.compensation import reference_cycle
+from gaitpredict.sim import layout
 from gaitpredict.sim.condition import ConditionConfig, JointStop
 from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.rollout import Rollout
@@ -58,8 +59,8 @@ def load_reference(ref: str, subject: str = "built-in") -> CurveSet:
     return resolve_reference(ref, subject)
 
 
-#: The simulator's observation and action sizes (``Simulator.obs_size``, the 23 actuated joints).
-OBS_SIZE, ACTION_SIZE = 85, 23
+#: The simulator's observation and action sizes (``sim.layout``: the observation, the actuated joints).
+OBS_SIZE, ACTION_SIZE = layout.OBS_SIZE, layout.NJ
 
 
 def load_policy(spec: str) -> NumpyPolicy:
