@@ -1,6 +1,7 @@
 """The ``gaitpredict`` command line. Errors print one line and exit non-zero.
 
-One module per command group (``data``, ``subject``, ``stages``, ``predict``); each adds its commands to the parser.
+One module per command group (``data``, ``subject``, ``stages``, ``predict``, ``serve``); each adds its commands to
+the parser.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ import argparse
 import os
 import sys
 
-from gaitpredict.cli import data, predict, stages, subject
+from gaitpredict.cli import data, predict, serve, stages, subject
 from gaitpredict.errors import GaitError
 
 
@@ -23,7 +24,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gaitpredict", description="Predictive gait simulation.")
     sub = p.add_subparsers(dest="command", required=True)
-    for group in (data, subject, stages, predict):
+    for group in (data, subject, stages, predict, serve):
         group.add_commands(sub)
     return p
 

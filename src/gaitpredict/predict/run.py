@@ -35,6 +35,7 @@ from gaitpredict.errors import GaitError
 from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
+from gaitpredict.predict import warmstart
 from gaitpredict.rundir import (
     CsvLog,
     atomic_path,
@@ -149,6 +150,7 @@ class PredictionRun:
         #: Whether a secondary criterion ranks the feasible candidates (the search then goes on after
         #: the first feasible one, until it converges or its budget ends).
         self.ranks = cfg.scenario.objective.ranks_feasible
+        self.warm = warmstart.load(self.run_dir)  # a warm-started run resumes from the same start
 
     # vectors ---------------------------------------------------------------------------------
     def to_physical(self, x) -> np.ndarray:
@@ -165,6 +167,8 @@ class PredictionRun:
                 "verb_filenameprefix": str(self.run_dir / "cma" / f"restart{restart}_"), "maxiter": 10**9}
         if popsize:
             opts["popsize"] = popsize
+        if restart == 0 and self.warm is not None:
+            return self.warm.strategy(opts)
         sigma = cfg.sigma0
         if cfg.restarts == "bipop" and restart % 2 == 1:
             # BIPOP's small regime: default population, smaller random step size.
@@ -265,8 +269,15 @@ class PredictionRun:
                        parameters=self.space.size, labels=self.space.labels())
 
     # the loop --------------------------------------------------------------------------------
-    def search(self, executor, *, resume: bool = False, progress: bool = True) -> SearchState:
+    def search(self, executor, *, resume: bool = False, progress: bool = True,
+               warm_start: warmstart.WarmStart | None = None) -> SearchState:
+        """Run (or with ``resume`` continue) the search; ``warm_start``: begin a new one there (``warmstart``)."""
         cfg = self.cfg
+        if warm_start is not None and not resume:
+            if warm_start.x0.shape != (self.space.size,):
+                raise GaitError(f"warm start of {warm_start.x0.size} parameters for a space of {self.space.size}")
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            self.warm = warm_start.save(self.run_dir)
         st = SearchState(self._new_es(0, cfg.popsize) if not resume else None, 0, cfg.popsize, 0, 0, self.x0(),
                          float("inf"), {}, 0.0)
         replay: list = []

@@ -1,0 +1,1 @@
+"""The browser app: ``gaitpredict serve`` (docs/serve.md)."""
