@@ -116,15 +116,16 @@ def _plots(run_dir: Path) -> dict:
                         "reference": (compensation.reference_cycle(reference)[:, j] * scale[j]).round(4).tolist(),
                         "prediction": None if best is None else (best[:, j] * scale[j]).round(4).tolist(),
                         "robustness": [c[:, j].round(3).tolist() for c in robust[:100]]}
-    grf = None
-    if k >= 0:
-        a, b = bounds[k]
-        model = skeleton.load_model(scen.sim.model, scen.sim.condition.body())
-        g = rollout.grf_vertical_n[a:b + 1] / realism.body_weight_n(model)
-        s, grid = np.linspace(0, 1, g.shape[0]), np.linspace(0, 1, 101)
-        measured = measured_grf()
-        grf = {"right": np.interp(grid, s, g[:, 0]).round(4).tolist(), "left": np.interp(grid, s, g[:, 1]).round(4).tolist(),
-               "measured": None if measured is None else np.nanmean(measured, axis=0).round(4).tolist()}
+    # the GRF of the Figure-1 cycle; of the whole walk when it fell before completing one
+    a, b = bounds[k] if k >= 0 else (0, rollout.steps - 1)
+    model = skeleton.load_model(scen.sim.model, scen.sim.condition.body())
+    g = rollout.grf_vertical_n[a:b + 1] / realism.body_weight_n(model)
+    s, grid = np.linspace(0, 1, g.shape[0]), np.linspace(0, 1, 101)
+    measured = measured_grf() if k >= 0 else None
+    grf = {"right": np.interp(grid, s, g[:, 0]).round(4).tolist(), "left": np.interp(grid, s, g[:, 1]).round(4).tolist(),
+           "measured": None if measured is None else np.interp(grid, np.linspace(0, 1, measured.shape[1]),
+                                                             np.nanmean(measured, axis=0)).round(4).tolist(),
+           "over": f"% of gait cycle {k + 1}" if k >= 0 else f"% of the walk ({rollout.steps * rollout.dt_s:.2f} s, no cycle completed)"}
     with open(run_dir / "generations.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     convergence = [[int(r["generation"]), float(r["best_objective"]), float(r["gen_median"]), float(r["success_rate"])]

@@ -184,7 +184,8 @@ function renderSummary(p, c) {
   const rows = [["objective", fmt(s.objective, 6)], ["cycles walked", `${s.cycles_completed} of ${s.cycles_target}`],
     ["generations / evaluations", `${s.generations} / ${s.evaluations}`], ["search time", `${fmt(s.search_wall_s)} s`],
     ...Object.entries(s.terms || {}).map(([k, v]) => [`term ${k}`, fmt(v, 4)]),
-    ...p.constraints.map((x) => [x.description, `${fmt(x.mean)} (${x.violation === 0 ? "met" : "NOT met"})`]),
+    ...p.constraints.map((x) => [x.description, x.mean === null ? "not scored (no cycle completed)"
+      : `${fmt(x.mean)} (mean of the scored cycles; ${x.violation === 0 ? "met" : "NOT met"})`]),
     ["robustness", p.robustness ? `${p.robustness.walked}/${p.robustness.n} walked ${p.robustness.cycles} cycles; constraints held in ${p.robustness.constraints_held}` : "not run"]];
   if (c) rows.push(["comparison objective", fmt(c.summary.objective, 6)]);
   for (const [k, v] of rows) { const tr = node("tr"); tr.append(node("th", {}, k), node("td", {}, String(v))); t.appendChild(tr); }
@@ -203,7 +204,8 @@ function renderPlots(p, c) {
     if (d.prediction) series.push({ x: pct, y: d.prediction, colour: "#d9593f", width: 2, label: "prediction" });
     if (c && c.coordinates[n] && c.coordinates[n].prediction) series.push({ x: pct, y: c.coordinates[n].prediction, colour: "#3f6fd9", width: 2, dash: "5 3", label: "comparison" });
     const hlines = (p.limits[n] || []).map((y) => ({ y }));
-    fig.appendChild(Plots.line({ title: `${n} (${d.unit})`, xlabel: `% of the ${p.cycle}th cycle`, series, hlines }));
+    fig.appendChild(Plots.line({ title: `${n} (${d.unit})`, series, hlines,
+      xlabel: p.cycle ? `% of gait cycle ${p.cycle}` : "reference only: no cycle completed" }));
   }
   const grf = $("grf");
   grf.replaceChildren();
@@ -211,7 +213,7 @@ function renderPlots(p, c) {
     const series = [{ x: pct, y: p.grf.right, colour: "#d9593f", width: 2, label: "right" }, { x: pct, y: p.grf.left, colour: "#d9593f", dash: "4 3", label: "left" }];
     if (p.grf.measured) series.push({ x: pct, y: p.grf.measured, colour: "#2e8b57", width: 2, label: "measured C0" });
     if (c && c.grf) series.push({ x: pct, y: c.grf.right, colour: "#3f6fd9", width: 2, label: "comparison right" });
-    grf.appendChild(Plots.line({ title: "vertical GRF (body weights): right solid, left dashed", xlabel: "% cycle", series, width: 420 }));
+    grf.appendChild(Plots.line({ title: "vertical GRF (body weights): right solid, left dashed", xlabel: p.grf.over, series, width: 420 }));
   }
   const conv = p.convergence;
   const cs = [{ x: conv.map((r) => r[0]), y: conv.map((r) => Math.log10(1 + Math.max(r[1], 0))), colour: "#d9593f", width: 2 },
