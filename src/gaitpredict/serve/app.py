@@ -35,6 +35,10 @@ MAX_JSON_BYTES = 64 * 1024
 SUBJECTS = [{"id": "built-in", "title": "C0: the subject of Falisse et al. 2019 (built-in model)"}]
 
 
+class TooLarge(GaitError):
+    """A request body over its limit."""
+
+
 def _error(message: str, status: int = 400) -> JSONResponse:
     return JSONResponse({"error": message.splitlines()[0][:500] if message else "error"}, status_code=status)
 
@@ -46,6 +50,8 @@ def _guarded(handler):
             return await handler(request)
         except Busy as exc:
             return _error(str(exc), 429)
+        except TooLarge as exc:
+            return _error(str(exc), 413)
         except GaitError as exc:
             msg = str(exc)
             return _error(msg, 404 if "no such" in msg or msg.endswith("(yet)") else 400)
@@ -56,12 +62,12 @@ def _guarded(handler):
 async def _body(request: Request, limit: int) -> bytes:
     declared = request.headers.get("content-length")
     if declared is not None and (not declared.isdigit() or int(declared) > limit):
-        raise GaitError(f"request body of {declared} bytes; at most {limit} are accepted")
+        raise TooLarge(f"request body of {declared} bytes; at most {limit} are accepted")
     data = b""
     async for chunk in request.stream():
         data += chunk
         if len(data) > limit:
-            raise GaitError(f"request body over {limit} bytes; at most {limit} are accepted")
+            raise TooLarge(f"request body over {limit} bytes; at most {limit} are accepted")
     return data
 
 
