@@ -14,7 +14,7 @@ $(BIN)/.installed: pyproject.toml setup.py requirements.lock src/gaitpredict/_na
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -c requirements.lock torch==2.13.0
-	$(BIN)/pip install -q -c requirements.lock -e ".[train,cluster,dev]"
+	$(BIN)/pip install -q -c requirements.lock -e ".[train,cluster,dev,serve]"
 	touch $@
 
 venv: $(BIN)/.installed

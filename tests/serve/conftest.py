@@ -38,7 +38,7 @@ class Live:
                 return
             except OSError:
                 if self.proc.poll() is not None:
-                    raise RuntimeError(f"server exited: {(self.runs.parent / f'serve-{self.port}.log').read_text()}")
+                    raise RuntimeError(f"server exited: {(self.runs.parent / f'serve-{self.port}.log').read_text()}") from None
                 time.sleep(0.3)
         raise RuntimeError("server did not start in 90 s")
 

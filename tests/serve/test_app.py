@@ -1,7 +1,6 @@
 """The server's input checks, through its HTTP interface (no job runs: the queue is not started)."""
 
 import json
-
 import warnings
 
 import numpy as np
@@ -115,7 +114,8 @@ def test_new_run_records_the_edits_and_bad_values_are_one_line_errors(client):
     assert spec["edits"] == ["condition.stops.0.min_deg=-25.0", "search.max_generations=2"] and spec["warm_from"] is None
     assert (client.runs / run["id"] / "scenario.toml").read_text() == S.source_of("knee_brace")[1]
     assert client.get(f"/api/runs/{run['id']}").json()["state"] == "unknown"  # queued, the queue is not started here
-    msg = _one_line_error(client.post("/api/runs", json={"scenario": "knee_brace", "values": {"condition.stops.0.min_deg": 500}}), 400)
+    bad = {"scenario": "knee_brace", "values": {"condition.stops.0.min_deg": 500}}
+    msg = _one_line_error(client.post("/api/runs", json=bad), 400)
     assert "min_deg" in msg and "[-180.0, 180.0]" in msg
     assert "not an editable key" in _one_line_error(client.post("/api/runs", json={"values": {"policy": "/tmp/x.npz"}}), 400)
     assert "not a built-in scenario" in _one_line_error(client.post("/api/runs", json={"scenario": "../../secret"}), 400)
@@ -131,3 +131,19 @@ def test_a_full_queue_refuses_with_a_message(client):
     msg = _one_line_error(client.post("/api/runs", json={"values": {"search.max_generations": 4}}), 429)
     assert "waiting already" in msg
     assert len([p for p in client.runs.iterdir() if p.name != "_scenarios"]) == 2  # the refused one left nothing
+
+
+def test_serve_listens_locally_unless_asked_and_warns_when_asked(tmp_path, monkeypatch, capsys):
+    import uvicorn
+
+    from gaitpredict.cli import main
+
+    calls = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
+    assert main(["serve", "--runs", str(tmp_path / "runs")]) == 0
+    assert calls[-1]["host"] == "127.0.0.1" and calls[-1]["port"] == 8765 and "WARNING" not in capsys.readouterr().err
+    assert main(["serve", "--host", "0.0.0.0", "--port", "9001", "--runs", str(tmp_path / "runs")]) == 0
+    assert calls[-1]["host"] == "0.0.0.0" and calls[-1]["port"] == 9001
+    assert "WARNING: listening on 0.0.0.0" in capsys.readouterr().err
+    assert main(["serve", "--port", "70000", "--runs", str(tmp_path / "runs")]) == 2
+    assert "expected 1..65535" in capsys.readouterr().err

@@ -1,6 +1,6 @@
 """The real page in headless Chromium (Debian's, WebGL through SwiftShader): it loads without console
-errors, a short prediction is started from the form, progress events arrive, the 3D view draws pixels
-that change between frames, the plots appear and a download is a valid .mot."""
+errors, a short prediction is started from the form, progress events arrive (in a second tab too),
+the 3D view draws pixels that change between frames, the plots appear and a download is a valid .mot."""
 
 import io
 import os
@@ -54,6 +54,11 @@ def test_page_predicts_and_shows_the_gait(live, tmp_path):
         start_from_form(page, SHORT)
         page.wait_for_function("() => document.querySelector('#message').textContent.includes('started')", timeout=30000)
         run_id = page.locator("#message").text_content().split(":")[0]
+        # a second tab shows the same job's progress
+        other = browser.new_page(viewport={"width": 1400, "height": 1000})
+        other.goto(live.url)
+        other.wait_for_function(f"() => document.querySelector('#progress').textContent.includes('{run_id}')", timeout=60000)
+        other.close()
         page.wait_for_function("() => document.querySelectorAll('#fig1 svg').length >= 6", timeout=240000)
         seen = page.evaluate("() => window.seen")
         mine = [e for e in seen if e["run"] == run_id]

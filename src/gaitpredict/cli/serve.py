@@ -30,7 +30,8 @@ def cmd_serve(args) -> int:
     print(f"gaitpredict serve: http://{'[' + args.host + ']' if ':' in args.host else args.host}:{args.port}/  "
           f"(runs in {Path(args.runs).resolve()}; Ctrl-C stops, an unfinished run resumes on the next start)")
     try:
-        uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+        # open event streams must not hold a Ctrl-C: a few seconds' grace, then they are closed
+        uvicorn.run(app, host=args.host, port=args.port, log_level="warning", timeout_graceful_shutdown=3)
     except OSError as exc:
         raise GaitError(f"cannot listen on {args.host}:{args.port} ({exc.strerror or exc})") from None
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -114,7 +115,13 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
 
     async def run_new(request):
         body = await _json(request)
-        return JSONResponse(await run_in_threadpool(_new_run, body), status_code=201)
+        out = await run_in_threadpool(_new_run, body)
+        try:  # here, on the event loop's thread, which owns the queue and its listeners
+            out["place"] = jobs.submit(out["id"])
+        except GaitError:
+            shutil.rmtree(store.run_dir(out["id"], exists=False), ignore_errors=True)
+            raise
+        return JSONResponse(out, status_code=201)
 
     def _new_run(body: dict) -> dict:
         from gaitpredict.scenarios import files as S
@@ -143,8 +150,7 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         write_text(d / "scenario.toml", text)
         store.write_spec(run_id, {"scenario": sid, "family": scenario.name, "subject": "built-in", "edits": edits,
                                   "warm_from": source, "robustness_n": n, "created": time.time()})
-        place = jobs.submit(run_id)
-        return {"id": run_id, "place": place, "warm_from": source, "edits": edits}
+        return {"id": run_id, "warm_from": source, "edits": edits}
 
     async def run_get(request):
         return JSONResponse(await run_in_threadpool(store.summary, store.run_dir(request.path_params["rid"]).name))

@@ -21,6 +21,7 @@ from collections import deque
 from pathlib import Path
 
 from gaitpredict.errors import GaitError
+from gaitpredict.rundir import write_json
 from gaitpredict.serve.store import Store, progress
 
 POLL_S = 0.5
@@ -108,6 +109,10 @@ class Jobs:
         if code is not None:
             self.running = None
             summary = self.store.summary(run_id)
+            if summary["state"] not in ("finished", "failed", "cancelled"):  # killed from outside: say so in the run
+                error = f"the job's process ended with code {code} at stage {job.get('stage', 'start')}"
+                write_json(d / "job.json", {"state": "failed", "stage": job.get("stage"), "error": error})
+                summary = self.store.summary(run_id)
             event.update(state=summary["state"] if summary["state"] in ("finished", "failed", "cancelled") else "failed",
                          error=summary["error"] or (None if code == 0 else f"the job's process ended with code {code}"),
                          objective=summary["objective"])

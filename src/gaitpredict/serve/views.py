@@ -110,10 +110,11 @@ def _plots(run_dir: Path) -> dict:
     if (run_dir / "robustness_cycles.npz").is_file():
         with np.load(run_dir / "robustness_cycles.npz", allow_pickle=False) as z:
             robust = [c * scale for c in z["cycles"] if np.isfinite(c).all()]
+    ref_cycle = compensation.reference_cycle(reference) * scale
     coords = {}
     for j, name in enumerate(C.COORDINATES):
         coords[name] = {"unit": "m" if name in C.TRANSLATIONS else "deg",
-                        "reference": (compensation.reference_cycle(reference)[:, j] * scale[j]).round(4).tolist(),
+                        "reference": ref_cycle[:, j].round(4).tolist(),
                         "prediction": None if best is None else (best[:, j] * scale[j]).round(4).tolist(),
                         "robustness": [c[:, j].round(3).tolist() for c in robust[:100]]}
     # the GRF of the Figure-1 cycle; of the whole walk when it fell before completing one
@@ -125,7 +126,8 @@ def _plots(run_dir: Path) -> dict:
     grf = {"right": np.interp(grid, s, g[:, 0]).round(4).tolist(), "left": np.interp(grid, s, g[:, 1]).round(4).tolist(),
            "measured": None if measured is None else np.interp(grid, np.linspace(0, 1, measured.shape[1]),
                                                              np.nanmean(measured, axis=0)).round(4).tolist(),
-           "over": f"% of gait cycle {k + 1}" if k >= 0 else f"% of the walk ({rollout.steps * rollout.dt_s:.2f} s, no cycle completed)"}
+           "over": f"% of gait cycle {k + 1}" if k >= 0 else
+           f"% of the walk ({rollout.steps * rollout.dt_s:.2f} s, no cycle completed)"}
     with open(run_dir / "generations.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     convergence = [[int(r["generation"]), float(r["best_objective"]), float(r["gen_median"]), float(r["success_rate"])]

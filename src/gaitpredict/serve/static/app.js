@@ -3,7 +3,7 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const state = { fields: [], shown: null, compare: null, active: null, runs: [], viewer: null };
+const state = { fields: [], shown: null, compare: null, active: null, activeLive: false, runs: [], viewer: null };
 const MAIN = ["pelvis_tilt", "hip_flexion_r", "hip_flexion_l", "knee_angle_l", "ankle_angle_r", "ankle_angle_l"];
 const COLOURS = { prediction: [0.85, 0.35, 0.25], reference: [0.31, 0.65, 0.42], compare: [0.25, 0.44, 0.85] };
 
@@ -112,7 +112,7 @@ async function start() {
     const body = { subject: $("subject").value, scenario: $("scenario").value, values: formValues(),
                    warm: $("warm").checked, robustness_n: Number($("robustness").value) || 0 };
     const r = await api("/api/runs", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
-    state.active = r.id;
+    state.active = r.id; state.activeLive = true;
     say(`${r.id}: ${r.place ? `waiting (${r.place} ahead)` : "started"}${r.warm_from ? `, warm start from ${r.warm_from}` : ", cold start"}`
         + (r.edits.length ? `; edits ${r.edits.join(", ")}` : ""));
     $("cancel").disabled = false;
@@ -144,11 +144,11 @@ function renderProgress(e) {
 }
 
 function onEvent(e) {
+  // Follow one job: this tab's own, else whichever is queued or running (every tab sees every job).
   const live = ["queued", "running"].includes(e.state);
-  if (!state.active || (live && e.run !== state.active && !state.runs.some((r) => r.id === state.active && ["queued", "running"].includes(r.state)))) {
-    if (live) state.active = e.run;
-  }
+  if (!state.active || (live && !state.activeLive)) state.active = e.run;
   if (e.run !== state.active) return;
+  state.activeLive = live;
   renderProgress(e);
   $("cancel").disabled = !live;
   if (e.state === "finished") { say(`${e.run}: finished, objective ${fmt(e.objective, 6)}`); showRun(e.run); refreshRuns(); }
@@ -261,7 +261,7 @@ async function refreshRuns() {
       act.append(show, cmp);
     } else if (["cancelled", "failed", "unknown"].includes(r.state)) {
       const res = node("button", { type: "button" }, "resume");
-      res.onclick = async () => { try { await api(`/api/runs/${r.id}/resume`, { method: "POST" }); state.active = r.id; refreshRuns(); } catch (e) { say(e.message, true); } };
+      res.onclick = async () => { try { await api(`/api/runs/${r.id}/resume`, { method: "POST" }); state.active = r.id; state.activeLive = true; refreshRuns(); } catch (e) { say(e.message, true); } };
       act.appendChild(res);
     }
     tr.appendChild(act);
