@@ -113,7 +113,7 @@ def test_new_run_records_the_edits_and_bad_values_are_one_line_errors(client):
     spec = json.loads((client.runs / run["id"] / "serve.json").read_text())
     assert spec["edits"] == ["condition.stops.0.min_deg=-25.0", "search.max_generations=2"] and spec["warm_from"] is None
     assert (client.runs / run["id"] / "scenario.toml").read_text() == S.source_of("knee_brace")[1]
-    assert client.get(f"/api/runs/{run['id']}").json()["state"] == "unknown"  # queued, the queue is not started here
+    assert client.get(f"/api/runs/{run['id']}").json()["state"] == "queued"  # the queue is not started here
     bad = {"scenario": "knee_brace", "values": {"condition.stops.0.min_deg": 500}}
     msg = _one_line_error(client.post("/api/runs", json=bad), 400)
     assert "min_deg" in msg and "[-180.0, 180.0]" in msg

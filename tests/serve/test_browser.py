@@ -87,6 +87,8 @@ def test_page_predicts_and_shows_the_gait(live, tmp_path):
 
         clip = read_storage(path)
         assert clip.values.shape[0] > 10 and "knee_angle_r" in clip.info.coordinate_names
+        report = page.request.get(live.url + page.locator('#downloads a[href$="report.html"]').get_attribute("href"))
+        assert report.ok and "<h1>Gait prediction" in report.text()  # written when first asked for
         shot = os.environ.get("GAITPREDICT_SCREENSHOT")
         page.screenshot(path=shot or str(tmp_path / "page.png"), full_page=False)
         browser.close()

@@ -110,8 +110,16 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         data = await _body(request, MAX_UPLOAD_BYTES)
         return JSONResponse({"id": await run_in_threadpool(store.save_upload, name, data)})
 
+    def _queued(run: dict) -> dict:
+        """A run's summary with what only the queue knows: waiting or running in this server."""
+        if jobs.running is not None and jobs.running[0] == run["id"]:
+            return run | {"state": "running"}
+        if any(r == run["id"] for r, _ in jobs.waiting):
+            return run | {"state": "queued"}
+        return run
+
     async def runs_list(request):
-        return JSONResponse(await run_in_threadpool(store.runs))
+        return JSONResponse([_queued(r) for r in await run_in_threadpool(store.runs)])
 
     async def run_new(request):
         body = await _json(request)
@@ -153,7 +161,7 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         return {"id": run_id, "warm_from": source, "edits": edits}
 
     async def run_get(request):
-        return JSONResponse(await run_in_threadpool(store.summary, store.run_dir(request.path_params["rid"]).name))
+        return JSONResponse(_queued(await run_in_threadpool(store.summary, store.run_dir(request.path_params["rid"]).name)))
 
     async def run_cancel(request):
         jobs.cancel(store.run_dir(request.path_params["rid"]).name)
@@ -161,7 +169,7 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
 
     async def run_resume(request):
         rid = store.run_dir(request.path_params["rid"]).name
-        state = store.summary(rid)["state"]
+        state = _queued(store.summary(rid))["state"]
         if state not in ("cancelled", "failed", "unknown"):
             raise GaitError(f"run {rid}: {state}; only a cancelled, failed or interrupted run resumes")
         store.write_spec(rid, store.spec(rid) | {"cancelled": False})
@@ -180,7 +188,10 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         return JSONResponse(await run_in_threadpool(views.scene, _finished(request.path_params["rid"])))
 
     async def run_file(request):
-        path = store.download(request.path_params["rid"], request.path_params["name"])
+        rid, name = request.path_params["rid"], request.path_params["name"]
+        if name == "report.html":
+            await run_in_threadpool(views.report, _finished(rid))
+        path = store.download(rid, name)
         media = "text/html" if path.suffix == ".html" else "application/json" if path.suffix == ".json" else "text/plain"
         return FileResponse(path, media_type=media, filename=path.name if path.suffix != ".html" else None)
 

@@ -40,6 +40,16 @@ def _cached(run_dir: Path, name: str, build) -> dict:
     return data
 
 
+def report(run_dir: Path) -> Path:
+    """The run's HTML report (without video), written when missing or older than the prediction."""
+    from gaitpredict.report.html import write_report
+
+    path = Path(run_dir) / "report.html"
+    if not path.is_file() or path.stat().st_mtime < (Path(run_dir) / "prediction.json").stat().st_mtime:
+        write_report(run_dir, video=False)
+    return path
+
+
 def scene(run_dir: Path) -> dict:
     return _cached(run_dir, "view_scene.json", _scene)
 

@@ -3,7 +3,8 @@
 The server starts one of these per job (cancel = kill its process group; a killed job resumes
 through the search's own resume). It reads ``serve.json`` (what the page asked), runs the search
 (warm-started when ``serve.json`` names a source run), finishes the prediction, runs robustness
-when asked, writes the report, and records its stage in ``job.json``. Progress is read from the
+when asked, and records its stage in ``job.json``. The HTML report is written by the server when it
+is first downloaded (``views.report``), so the page shows the result without waiting for it. Progress is read from the
 run directory by the server, never sent by this process.
 """
 
@@ -68,11 +69,7 @@ def run_job(run_dir: Path, *, resume: bool = False) -> dict:
             robustness(run_dir, ex, n=n, jitter=cfg.robust_jitter)
     finally:
         ex.close()
-    _stage(run_dir, "report")
-    from gaitpredict.report.html import write_report
-
-    write_report(run_dir, video=False)
-    _stage(run_dir, "done", "finished", objective=pred["objective"])
+    _stage(run_dir, "done", "finished", objective=pred["objective"])  # the report is written when first asked for
     return pred
 
 

@@ -165,7 +165,8 @@ async function showRun(id) {
       cmp = await Promise.all([api(`/api/runs/${state.compare}/plots`), api(`/api/runs/${state.compare}/scene`)]);
     }
     state.shown = id;
-    $("result-title").textContent = `${id}: ${plots.summary.title}`;
+    const run = state.runs.find((r) => r.id === id), edits = run && run.edits.length ? ` (edited: ${run.edits.join(", ")})` : "";
+    $("result-title").textContent = `${id}: ${plots.summary.title}${edits}`;
     renderSummary(plots, cmp && cmp[0]);
     renderPlots(plots, cmp && cmp[0]);
     const actors = [{ label: "prediction", colour: COLOURS.prediction, scene, track: "prediction" },

@@ -174,10 +174,10 @@ const View3D = (() => {
       return { p: [d[o], d[o + 1], d[o + 2]], R };
     }
 
-    _target(f) {  // the camera follows the first actor's pelvis (its first geom), centred between the actors
+    _target(f) {  // the camera follows the first actor's pelvis (its first geom), half-way to its reference beside it
       if (!this.actors.length) return [0, 1, 0];
-      const ps = this.actors.map((a) => this._pose(a, a.geoms.findIndex((g) => g.type !== "plane"), f).p);
-      return [ps[0][0], 0.9, ps.reduce((s, p) => s + p[2], 0) / ps.length];
+      const a = this.actors[0], p = this._pose(a, a.geoms.findIndex((g) => g.type !== "plane"), f).p;
+      return [p[0], 0.9, p[2] + 0.5];
     }
 
     draw() {
