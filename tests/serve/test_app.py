@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 with warnings.catch_warnings():  # starlette 1.x suggests httpx2 for its test client; httpx is the pinned one
-    warnings.simplefilter("ignore", DeprecationWarning)
+    warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient`")
     from starlette.testclient import TestClient
 
 from gaitpredict.model import skeleton
