@@ -12,7 +12,7 @@ cycles in at most 60 s, the cold one in at most 3 minutes. Also takes the README
 knee brace's warm run shown, its cold one overlaid) in headless Chromium.
 
 Writes benchmarks/results/serve.json (and docs/serve.png). Run:
-  nice -n 19 .venv/bin/python benchmarks/serve.py [--runs DIR] [--no-screenshot]
+  nice -n 19 .venv/bin/python benchmarks/serve.py [--runs DIR] [--no-screenshot | --screenshot-only]
 """
 
 from __future__ import annotations
@@ -93,6 +93,7 @@ def screenshot(url: str, shown: str, compare: str, path: Path) -> None:
         page.click(f'#runs tr[data-run="{compare}"] button.compare')
         page.click(f'#runs tr[data-run="{shown}"] button.show')
         page.wait_for_function(f"() => document.querySelector('#cmp-label').textContent.includes('{compare}')", timeout=60000)
+        page.evaluate("() => window.scrollTo(0, 0)")
         page.wait_for_timeout(1500)
         page.screenshot(path=str(path))
         browser.close()
@@ -102,9 +103,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", default=None, help="runs folder (default: a new temporary one)")
     ap.add_argument("--no-screenshot", action="store_true")
+    ap.add_argument("--screenshot-only", action="store_true", help="retake docs/serve.png from the runs of the last "
+                    "results (serve.json) kept in --runs")
     args = ap.parse_args()
     runs = Path(args.runs or tempfile.mkdtemp(prefix="gaitpredict-serve-"))
     server = Server(runs)
+    if args.screenshot_only:
+        knee = json.loads(OUT.read_text())["pairs"]["knee_brace_20_to_25_deg"]
+        try:
+            screenshot(server.url, knee["warm"]["run"], knee["cold"]["run"], SHOT)
+        finally:
+            server.stop()
+        return
     pairs = {}
     try:
         for name, (scenario, change) in PAIRS.items():

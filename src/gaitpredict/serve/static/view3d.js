@@ -121,7 +121,7 @@ const View3D = (() => {
       this.aPos = gl.getAttribLocation(prog, "aPos"); this.aNormal = gl.getAttribLocation(prog, "aNormal");
       this.meshes = { sphere: sphere(gl), cylinder: cylinder(gl), box: box(gl) };
       this.actors = []; this.frame = 0; this.frames = 0; this.fps = 30; this.playing = true;
-      this.azimuth = 0.35; this.elevation = 0.18; this.distance = 4.2; this.lastTime = null;
+      this.azimuth = 0.95; this.elevation = 0.22; this.distance = 4.2; this.lastTime = null;
       this.onframe = null;
       this._drag(canvas);
       requestAnimationFrame((t) => this._tick(t));
@@ -174,10 +174,11 @@ const View3D = (() => {
       return { p: [d[o], d[o + 1], d[o + 2]], R };
     }
 
-    _target(f) {  // the camera follows the first actor's pelvis (its first geom), half-way to its reference beside it
-      if (!this.actors.length) return [0, 1, 0];
-      const a = this.actors[0], p = this._pose(a, a.geoms.findIndex((g) => g.type !== "plane"), f).p;
-      return [p[0], 0.9, p[2] + 0.5];
+    _target(f) {  // the camera frames the prediction and its reference (the first two actors' pelvis, their first geom)
+      if (!this.actors.length) return { at: [0, 0.9, 0], spread: 0 };
+      const ps = this.actors.slice(0, 2).map((a) => this._pose(a, a.geoms.findIndex((g) => g.type !== "plane"), f).p);
+      const q = ps[ps.length - 1];
+      return { at: [(ps[0][0] + q[0]) / 2, 0.9, (ps[0][2] + q[2]) / 2], spread: Math.hypot(ps[0][0] - q[0], ps[0][2] - q[2]) };
     }
 
     draw() {
@@ -188,10 +189,11 @@ const View3D = (() => {
       gl.clearColor(0.96, 0.97, 0.98, 1); gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
       gl.enable(gl.DEPTH_TEST);
       gl.useProgram(this.prog);
-      const f = Math.floor(this.frame), target = this._target(f);
-      const eye = [target[0] + this.distance * Math.cos(this.elevation) * Math.sin(this.azimuth),
-                   target[1] + this.distance * Math.sin(this.elevation),
-                   target[2] + this.distance * Math.cos(this.elevation) * Math.cos(this.azimuth)];
+      const f = Math.floor(this.frame), framing = this._target(f), target = framing.at;
+      const dist = this.distance + 0.7 * framing.spread;  // both walkers stay in view as they drift apart
+      const eye = [target[0] + dist * Math.cos(this.elevation) * Math.sin(this.azimuth),
+                   target[1] + dist * Math.sin(this.elevation),
+                   target[2] + dist * Math.cos(this.elevation) * Math.cos(this.azimuth)];
       const vp = multiply(perspective(0.8, c.width / Math.max(c.height, 1), 0.05, 100), lookAt(eye, target, [0, 1, 0]));
       gl.uniformMatrix4fv(this.loc.uViewProj, false, new Float32Array(vp));
       const l = [eye[0] - target[0], eye[1] - target[1] + 2, eye[2] - target[2]], ll = Math.hypot(...l);
