@@ -122,6 +122,8 @@ def test_new_run_records_the_edits_and_bad_values_are_one_line_errors(client):
     _one_line_error(client.post("/api/runs", content=b"{not json", headers={"content-type": "application/json"}), 400)
     _one_line_error(client.post("/api/runs", content=b"[1]", headers={"content-type": "application/json"}), 400)
     _one_line_error(client.post("/api/runs", json={"robustness_n": -1}), 400)
+    assert "not a subject of this server (built-in" in _one_line_error(client.post("/api/runs", json={"subject": "../x"}), 400)
+    assert client.get("/api/subjects").json()[0]["id"] == "built-in"
     _one_line_error(client.post("/api/runs", content=b"{" + b" " * 70_000 + b"}"), 413)
 
 

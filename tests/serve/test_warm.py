@@ -12,11 +12,15 @@ from gaitpredict.serve.store import Store
 LABELS = ["p0", "p1"]
 
 
-def _finished(store, run_id, min_deg, *, family="knee_brace", created=0.0, labels=LABELS, final=True):
+def _finished(store, run_id, min_deg, *, family="knee_brace", created=0.0, labels=LABELS, final=True, subject=None):
     d = store.root / run_id
     d.mkdir()
     scenario, _ = S.load("knee_brace", [f"condition.stops.0.min_deg={min_deg}"])
-    (d / "scenario_resolved.toml").write_text(S.dump(scenario))
+    text = S.dump(scenario)
+    if subject:  # another person (the resolved file as a run of theirs records it)
+        assert 'subject = "built-in"' in text
+        text = text.replace('subject = "built-in"', f'subject = "{subject}"')
+    (d / "scenario_resolved.toml").write_text(text)
     (d / "serve.json").write_text(json.dumps({"family": family, "created": created}))
     (d / "job.json").write_text(json.dumps({"state": "finished"}))
     (d / "prediction.json").write_text(json.dumps({"objective": 0.0, "generations": 3, "search_wall_s": 1.0}))
@@ -35,6 +39,7 @@ def test_nearest_finished_run_of_the_family(tmp_path):
     _finished(store, "nearest-but-other-family", -25.0, family="knee_brace_bilateral", created=3.0)
     _finished(store, "nearest-but-other-space", -25.0, labels=["q0", "q1"], created=4.0)
     _finished(store, "nearest-but-unfinished", -25.0, created=5.0, final=False)
+    _finished(store, "nearest-but-another-subject", -25.0, created=5.5, subject="someone")
     assert warm.nearest(store, "knee_brace", target, LABELS) == "near"
     _finished(store, "same-newer", -20.0, created=6.0)
     assert warm.nearest(store, "knee_brace", target, LABELS) == "same-newer"  # ties: the newest

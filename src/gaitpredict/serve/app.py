@@ -33,7 +33,20 @@ from gaitpredict.serve.store import MAX_UPLOAD_BYTES, Store
 STATIC = Path(__file__).with_name("static")
 #: The largest JSON body a request may send (bytes).
 MAX_JSON_BYTES = 64 * 1024
-SUBJECTS = [{"id": "built-in", "title": "C0: the subject of Falisse et al. 2019 (built-in model)"}]
+
+
+def subjects() -> list[dict]:
+    """The built-in subject and every subject added with ``gaitpredict subject add``."""
+    from gaitpredict.data import subjects as SJ
+
+    out = [{"id": SJ.BUILT_IN, "title": "C0: the subject of Falisse et al. 2019 (built-in model)"}]
+    for name in SJ.names():
+        try:
+            cycles = len(SJ.info(name).get("cycles", []))
+        except GaitError:
+            continue
+        out.append({"id": name, "title": f"{name} (added subject, {cycles} cycles)"})
+    return out
 
 
 class TooLarge(GaitError):
@@ -90,8 +103,8 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
     async def index(request):
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
 
-    async def subjects(request):
-        return JSONResponse(SUBJECTS)
+    async def subject_list(request):
+        return JSONResponse(await run_in_threadpool(subjects))
 
     async def scenarios(request):
         return JSONResponse(await run_in_threadpool(store.scenarios))
@@ -135,13 +148,17 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         from gaitpredict.scenarios import files as S
         from gaitpredict.scenarios.schema import compile_scenario
 
-        if body.get("subject", "built-in") != "built-in":
-            raise GaitError(f"subject {str(body.get('subject'))[:40]!r}: not a subject of this server (built-in)")
+        subject = body.get("subject", "built-in")
+        known = [x["id"] for x in subjects()]
+        if subject not in known:
+            raise GaitError(f"subject {str(subject)[:40]!r}: not a subject of this server ({', '.join(known)})")
         sid = body.get("scenario", S.DEFAULT)
         spec = store.scenario_spec(sid)
         base, text = S.load(spec)
         edits = F.edits(body.get("values") or {}, base)
-        scenario, _ = S.load(spec, edits)  # the strict reader checks every edit
+        if subject != base.subject:
+            edits.append(f"subject={subject}")
+        scenario, _ = S.load(spec, edits)  # the strict reader checks every edit (and the subject's cycles)
         cfg = compile_scenario(scenario)
         n = body.get("robustness_n", 0)
         if not isinstance(n, int) or isinstance(n, bool) or not 0 <= n <= 1000:
@@ -156,7 +173,7 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         from gaitpredict.rundir import write_text
 
         write_text(d / "scenario.toml", text)
-        store.write_spec(run_id, {"scenario": sid, "family": scenario.name, "subject": "built-in", "edits": edits,
+        store.write_spec(run_id, {"scenario": sid, "family": scenario.name, "subject": scenario.subject, "edits": edits,
                                   "warm_from": source, "robustness_n": n, "created": time.time()})
         return {"id": run_id, "warm_from": source, "edits": edits}
 
@@ -232,7 +249,7 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
     g = _guarded
     routes = [
         Route("/", index), Route("/favicon.ico", lambda request: Response(status_code=204)),
-        Route("/api/subjects", g(subjects)), Route("/api/scenarios", g(scenarios)),
+        Route("/api/subjects", g(subject_list)), Route("/api/scenarios", g(scenarios)),
         Route("/api/scenarios", g(upload), methods=["POST"]), Route("/api/scenarios/{sid:str}/form", g(scenario_form)),
         Route("/api/runs", g(runs_list)), Route("/api/runs", g(run_new), methods=["POST"]),
         Route("/api/runs/{rid:str}", g(run_get)), Route("/api/runs/{rid:str}/cancel", g(run_cancel), methods=["POST"]),

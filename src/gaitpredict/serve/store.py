@@ -137,7 +137,8 @@ class Store:
         state = job.get("state") or ("finished" if pred else "unknown")
         if spec.get("cancelled") and state not in ("finished", "failed"):
             state = "cancelled"
-        return {"id": run_id, "scenario": spec.get("scenario", pred.get("scenario") if pred else "?"),
+        return {"id": run_id, "subject": spec.get("subject", "built-in"),
+                "scenario": spec.get("scenario", pred.get("scenario") if pred else "?"),
                 "family": spec.get("family", pred.get("scenario") if pred else "?"), "edits": spec.get("edits", []),
                 "warm_from": spec.get("warm_from"), "created": spec.get("created", (d / "config.json").stat().st_mtime
                                                                          if (d / "config.json").is_file() else 0.0),

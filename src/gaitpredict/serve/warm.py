@@ -1,7 +1,7 @@
 """Which finished run a re-prediction starts from: the nearest of the same scenario family.
 
-Candidates are finished runs of the same scenario (its ``name``: the family), the same reference
-cycle and the same modification space (parameter labels). Nearest: the smallest distance between
+Candidates are finished runs of the same subject and the same scenario (its ``name``: the family),
+and the same modification space (parameter labels). Nearest: the smallest distance between
 the resolved scenarios (every key of ``scenario_resolved.toml``): a number counts its relative
 difference, anything else 1 when it differs. Ties go to the newest run.
 """
@@ -56,6 +56,8 @@ def nearest(store, family: str, resolved_text: str, labels: list[str]) -> str | 
             other = flatten(tomllib.loads((d / "scenario_resolved.toml").read_text()))
         except (GaitError, OSError, tomllib.TOMLDecodeError):
             continue
+        if other.get("subject", "built-in") != target.get("subject", "built-in"):
+            continue  # another person's body: their vectors are not comparable
         key = (distance(target, other), -run["created"], run["id"])
         if best is None or key < best:
             best = key
