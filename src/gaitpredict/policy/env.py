@@ -176,8 +176,9 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     corrections = first.cfg.sim.max_correction_rad * np.clip(actions, -1.0, 1.0)
     sims = [e.sim for e in envs]
     group = SimulatorGroup.of(sims)
-    failures = group.advance(corrections, sims)
-    qpos, qvel, xpos, xmat, com, torque = group.state(sims)
+    members = None if len(sims) == len(group.members) else sims  # all of them (checked by ``of``): no subset
+    failures = group.advance(corrections, members)
+    qpos, qvel, xpos, xmat, com, torque = group.state(members)
     f = R.features(qpos, qvel, xpos, xmat, com, first.ee_ids)
     phases = np.array([s.phase for s in sims])
     ref = R.Features.from_rows(R.reference_rows([e.reference for e in envs], phases))
@@ -193,7 +194,7 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     terminated = np.array([fl in _TERMINAL for fl in failures])
     truncated = ~terminated & np.array([e.sim.exhausted for e in envs])
     reward = np.where(terminated, 0.0, t["total"])
-    obs = group.observe(np.empty((len(envs), first.sim.obs_size)), sims)
+    obs = group.observe(np.empty((len(envs), first.sim.obs_size)), members)
     return obs, reward, terminated, truncated, t, failures
 
 
