@@ -11,6 +11,9 @@ subject's scaled OpenSim model (Falisse et al. 2019). Simplifications, each deli
   sink at toe-off); heights calibrated on the C0 reference (``calibrate.calibrate_contacts``);
 - the pelvis hangs on a free joint; its orientation is OpenSim's body-fixed Z-X-Y sequence
   (tilt, list, rotation).
+
+(About 360 lines: the MJCF is written in one piece here, every body, contact, servo and sensor in
+the order the simulator's layout expects.)
 """
 
 from __future__ import annotations

@@ -5,23 +5,19 @@ problem's hash), ``state.npz`` (the search after every generation), ``generation
 own files under ``cma/``, and at the end ``prediction.json`` plus the best candidate's curves and
 rollout.
 
-The search state is data, never code: every generation's objective values, a digest of its
-candidates, its restart and population size, as arrays, plus numpy's global generator (which
-pycma samples from) and the best candidate, and a JSON record. CMA-ES is deterministic given its
-seed and what it was told, so ``resume`` rebuilds pycma's state by replaying the recorded
-generations through ask and tell (no simulation), checks each generation's candidates against
-their digest, and continues: a killed run ends where an unbroken one ends.
+The search state is data, never code (``search_state``). CMA-ES is deterministic given its seed
+and what it was told, so ``resume`` rebuilds pycma's state by replaying the recorded generations
+through ask and tell (no simulation), checks each generation's candidates against their digest,
+and continues: a killed run ends where an unbroken one ends.
 
-(About 400 lines: the search loop, its state file and the replay that resumes it are one
-mechanism and are kept together; the run-directory plumbing is ``rundir``'s.)
+(About 390 lines: the search loop, its stopping rules and the replay that resumes it are one
+mechanism and are kept together; the state file is ``search_state``'s, the run-directory plumbing
+``rundir``'s.)
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,13 +32,13 @@ from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict import warmstart
+from gaitpredict.predict.search_state import SearchState, candidates_digest, load_state, save_state
 from gaitpredict.rundir import (
     CsvLog,
     atomic_path,
     problem_hash,
     progress_bar,
     recorded_problem,
-    save_npz,
     write_json,
     write_run_info,
 )
@@ -102,41 +98,11 @@ def problem_of(cfg: PredictConfig) -> str:
     return problem_hash(config_util.to_dict(cfg), free=RESUMABLE)
 
 
-def _digest(xs) -> np.ndarray:
-    """16 bytes that identify a generation's candidates, bit for bit."""
-    return np.frombuffer(hashlib.blake2b(np.ascontiguousarray(np.asarray(xs, dtype=np.float64)).tobytes(),
-                                         digest_size=16).digest(), np.uint8)
-
-
 def phase_offsets(cfg: PredictConfig) -> np.ndarray:
     if cfg.robust_phases <= 1:
         return np.zeros(1)
     return np.linspace(-cfg.robust_jitter, cfg.robust_jitter, cfg.robust_phases)
 
-
-
-@dataclass
-class SearchState:
-    """Everything needed to continue a search after a kill."""
-
-    es: cma.CMAEvolutionStrategy
-    restart: int
-    popsize: int
-    generation: int
-    evaluations: int
-    best_x: np.ndarray
-    best_objective: float
-    best_summary: dict
-    wall_s: float
-    #: Every generation so far: (restart, population size, digest of the candidates, objectives).
-    history: list = field(default_factory=list)
-    #: The generation of the best candidate's last real improvement (``PredictionRun.improves``).
-    improved_at: int = 0
-    #: Why the search stopped (set when it does).
-    stop: str = ""
-    #: (generation, vector in [0, 1]) of the first feasible candidate: what the paper's search,
-    #: which stops there, predicts (the first of its generation, as that search picks it).
-    first_feasible: tuple[int, np.ndarray] | None = None
 
 
 class PredictionRun:
@@ -208,59 +174,10 @@ class PredictionRun:
         return self.run_dir / "state.npz"
 
     def save_state(self, st: SearchState) -> None:
-        """The search as arrays and JSON (``allow_pickle=False`` reads it), atomically."""
-        kind, keys, pos, has_gauss, cached = np.random.get_state()
-        h = st.history
-        meta = {"format": "gaitpredict-cma-1", "problem": problem_of(self.cfg), "generation": st.generation,
-                "evaluations": st.evaluations, "restart": st.restart, "popsize": st.popsize,
-                "best_objective": st.best_objective, "best_summary": st.best_summary, "wall_s": st.wall_s,
-                "numpy_rng": [kind, int(pos), int(has_gauss), float(cached)]}
-        save_npz(self.state_path, compressed=False, __kind__=np.array("SearchState"),
-                 __meta__=np.array(json.dumps(meta, default=float)), best_x=np.asarray(st.best_x, dtype=np.float64),
-                 restarts=np.array([r for r, _, _, _ in h], np.int64), popsizes=np.array([p for _, p, _, _ in h], np.int64),
-                 digests=np.array([d for _, _, d, _ in h], np.uint8).reshape(len(h), 16),
-                 counts=np.array([len(o) for *_, o in h], np.int64),
-                 objectives=np.concatenate([np.asarray(o, dtype=np.float64) for *_, o in h]) if h else np.zeros(0),
-                 numpy_keys=np.asarray(keys, np.uint32))
+        save_state(self.state_path, st, problem_of(self.cfg))
 
     def load_state(self) -> dict:
-        """``state.npz`` as a dict (meta fields, arrays, ``history``); a bad file is one line."""
-        path = self.state_path
-        if not path.is_file():
-            old = self.run_dir / "state.pkl"
-            raise GaitError(f"{self.run_dir}: no state.npz to resume from" + (
-                " (state.pkl, from an older version, is not read: pickles can run code)" if old.exists() else ""))
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                if str(z["__kind__"]) != "SearchState":
-                    raise GaitError(f"{path}: expected a search state, found {z['__kind__']}")
-                meta = json.loads(str(z["__meta__"]))
-                arrays = {k: z[k] for k in ("best_x", "restarts", "popsizes", "digests", "counts", "objectives",
-                                            "numpy_keys")}
-            if meta.get("format") != "gaitpredict-cma-1":
-                raise GaitError(f"{path}: format gaitpredict-cma-1 expected, found {meta.get('format')!r}")
-            bounds = np.cumsum([0, *arrays["counts"].tolist()])
-            objs = arrays["objectives"]
-            if bounds[-1] != objs.size or arrays["digests"].shape != (len(arrays["counts"]), 16):
-                raise ValueError("per-generation arrays of different lengths")
-            meta["history"] = [(int(r), int(p), d, objs[a:b].tolist()) for r, p, d, a, b in zip(
-                arrays["restarts"], arrays["popsizes"], arrays["digests"], bounds[:-1], bounds[1:])]
-            meta["generation"], meta["best_objective"] = int(meta["generation"]), float(meta["best_objective"])
-            meta["wall_s"], meta["evaluations"] = float(meta["wall_s"]), int(meta["evaluations"])
-            kind, pos, has_gauss, cached = meta["numpy_rng"]
-            meta["numpy_rng"] = (str(kind), arrays["numpy_keys"], int(pos), int(has_gauss), float(cached))
-            meta["best_x"] = arrays["best_x"]
-        except GaitError:
-            raise
-        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
-            raise GaitError(f"{path}: damaged or not a search state ({type(exc).__name__}: "
-                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
-        if meta["generation"] != len(meta["history"]):
-            raise GaitError(f"{path}: records {len(meta['history'])} generations, says {meta['generation']}")
-        if meta.get("problem") != problem_of(self.cfg):
-            raise GaitError(f"{path}: the search state belongs to another problem than config.json describes; "
-                            "start a new run")
-        return meta
+        return load_state(self.state_path, problem_of(self.cfg))
 
     def write_run_info(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -319,7 +236,7 @@ class PredictionRun:
                 t0 = time.perf_counter()
                 xs = st.es.ask()
                 if replaying:
-                    if not np.array_equal(_digest(xs), digest) or len(objs) != len(xs):
+                    if not np.array_equal(candidates_digest(xs), digest) or len(objs) != len(xs):
                         raise GaitError(f"{self.state_path}: replaying generation {st.generation + 1} gave other "
                                         "candidates than were evaluated (changed code or libraries?); cannot resume")
                     results = None
@@ -330,7 +247,7 @@ class PredictionRun:
                 st.es.logger.add()
                 st.generation += 1
                 st.evaluations += len(xs) * len(self.offsets)
-                st.history.append((st.restart, st.popsize, _digest(xs), list(objs)))
+                st.history.append((st.restart, st.popsize, candidates_digest(xs), list(objs)))
                 if st.first_feasible is None:
                     feasible = [k for k, o in enumerate(objs) if (o < 0.0 if self.ranks else o == 0.0)]
                     if feasible:
