@@ -113,3 +113,50 @@ def test_running_norm_starts_neutral():
     norm = RunningNorm(4)
     np.testing.assert_array_equal(norm.mean, np.zeros(4))
     np.testing.assert_allclose(norm.std, np.ones(4), atol=1e-5)  # an untrained policy sees raw observations
+
+
+def _update_problem(seed: int = 0):
+    """A tiny actor and critic, a batch (T x n) whose advantages favour actions above the mean."""
+    import torch
+
+    from gaitpredict.policy.networks import torch_mlp
+
+    torch.manual_seed(seed)
+    actor, critic = torch_mlp(torch, (3, 8, 2), 0.01), torch_mlp(torch, (3, 8, 1), 1.0)
+    opt = torch.optim.Adam([*actor.parameters(), *critic.parameters()], lr=1e-2)
+    rng = np.random.default_rng(seed)
+    T, n = 16, 4
+    obs = rng.normal(size=(T, n, 3)).astype(np.float32)
+    act = rng.normal(size=(T, n, 2))
+    batch = SimpleNamespace(obs=obs, act=act, logp=-0.5 * ((act / 0.5) ** 2).sum(-1))
+    adv = act.sum(-1)  # reward the actions with a large sum
+    ret = adv + 1.0
+    cfg = SimpleNamespace(epochs=3, minibatch=16, clip=0.2, value_coef=0.5, max_grad_norm=1.0)
+    return torch, actor, critic, opt, batch, adv, ret, cfg
+
+
+def test_the_ppo_update_moves_the_actor_toward_the_advantaged_actions_and_is_deterministic():
+    from gaitpredict.policy.networks import ppo_update
+
+    torch, actor, critic, opt, batch, adv, ret, cfg = _update_problem()
+    x = torch.as_tensor(batch.obs.reshape(-1, 3))
+    before = actor(x).sum(-1).mean().item()
+    losses = ppo_update(torch, actor, critic, opt, batch, adv, ret, 0.5, cfg, np.random.default_rng(1))
+    assert set(losses) == {"policy", "value", "approx_kl", "clipfrac"} and all(np.isfinite(list(losses.values())))
+    assert actor(x).sum(-1).mean().item() > before + 1e-3  # the mean action moved toward larger sums
+    again = _update_problem()
+    losses2 = ppo_update(again[0], *again[1:5], again[5], again[6], 0.5, again[7], np.random.default_rng(1))
+    assert losses == losses2  # the same inputs, the same update (a pure function of them)
+    for p, q in zip(actor.parameters(), again[1].parameters()):
+        assert torch.equal(p, q)
+
+
+def test_a_non_finite_batch_stops_the_update_before_a_step():
+    from gaitpredict.policy.networks import ppo_update
+
+    torch, actor, critic, opt, batch, adv, ret, cfg = _update_problem()
+    ret = np.full_like(ret, np.nan)  # every minibatch's value loss is NaN: the first one stops it
+    saved = [p.detach().clone() for p in actor.parameters()]
+    with pytest.raises(FloatingPointError, match="non-finite loss"):
+        ppo_update(torch, actor, critic, opt, batch, adv, ret, 0.5, cfg, np.random.default_rng(1))
+    assert all(torch.equal(p, q) for p, q in zip(actor.parameters(), saved))
