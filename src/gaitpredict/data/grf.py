@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitpredict.data.readers import _parse_rows, _read_text
+from gaitpredict.data.readers import _parse_rows, _read_text, storage_header
 from gaitpredict.errors import DataFormatError
 
 #: A foot is loaded while its vertical force exceeds this (N), as ``SimConfig.contact_threshold_n``.
@@ -95,18 +95,7 @@ def read_grf(path: str | Path, *, loads: str | Path | None = None) -> GroundForc
     """Read a ground reaction force Storage file (module docstring); ``loads``: its ExternalLoads .xml."""
     path = Path(path)
     lines = _read_text(path)
-    end = next((i for i, s in enumerate(lines) if s.strip().lower() == "endheader"), None)
-    if end is None:
-        raise DataFormatError(path, "no 'endheader' line; expected an OpenSim Storage header")
-    if end + 1 >= len(lines) or not lines[end + 1].strip():
-        raise DataFormatError(path, "expected the column names after 'endheader'", line=end + 2)
-    head = lines[end + 1]
-    sep = "\t" if "\t" in head else None
-    names = [c.strip() for c in (head.split(sep) if sep else head.split())]
-    while names and not names[-1]:  # trailing tabs of some exporters
-        names.pop()
-    if names[0].lower() != "time":
-        raise DataFormatError(path, f"first column must be 'time', found {names[0]!r}", line=end + 2, column=1)
+    _, end, names, sep = storage_header(path, lines, trailing_tabs=True)
     # force identifiers as ExternalLoads names them: "ground_force_v" for ground_force_vx/vy/vz
     ids = [n[:-1] for n in names if n.endswith("vx") and "force" in n.lower()]
     if not ids:

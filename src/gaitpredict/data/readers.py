@@ -238,15 +238,10 @@ def _knee_convention(values: np.ndarray, names: tuple[str, ...], columns: _Colum
     return (f"knee angle positive in flexion ({why}): sign flipped to gait2392's negative flexion",)
 
 
-def read_storage(path: str | Path, *, coordinate_map: dict[str, tuple[str, float]] | None = None) -> ReferenceClip:
-    """Read an OpenSim Storage file (``.mot``/``.sto``, header version 1 or 2, tabs or spaces).
-
-    ``inDegrees=yes|no`` is honoured; ``nRows``/``nColumns`` are checked against the body (a
-    ``nRows`` one off is a warning note, as OpenSim reads such files). ``coordinate_map``: the
-    columns of a file written for a model with its own coordinate names (``model.osim``).
-    """
-    path = Path(path)
-    lines = _read_text(path)
+def storage_header(path: Path, lines: list[str], *, trailing_tabs: bool = False):
+    """(header keys lower-cased -> values, index of the ``endheader`` line, column names, separator:
+    a tab or None for whitespace) of an OpenSim Storage file's ``lines``; the first column must be
+    time. ``trailing_tabs``: drop empty names after the last (some exporters end every line with a tab)."""
     header: dict[str, str] = {}
     end = None
     for i, text in enumerate(lines):
@@ -264,8 +259,23 @@ def read_storage(path: str | Path, *, coordinate_map: dict[str, tuple[str, float
     head = lines[end + 1]
     sep = "\t" if "\t" in head else None
     names = [c.strip() for c in (head.split(sep) if sep else head.split())]
+    while trailing_tabs and names and not names[-1]:
+        names.pop()
     if names[0].lower() != "time":
         raise DataFormatError(path, f"first column must be 'time', found {names[0]!r}", line=end + 2, column=1)
+    return header, end, names, sep
+
+
+def read_storage(path: str | Path, *, coordinate_map: dict[str, tuple[str, float]] | None = None) -> ReferenceClip:
+    """Read an OpenSim Storage file (``.mot``/``.sto``, header version 1 or 2, tabs or spaces).
+
+    ``inDegrees=yes|no`` is honoured; ``nRows``/``nColumns`` are checked against the body (a
+    ``nRows`` one off is a warning note, as OpenSim reads such files). ``coordinate_map``: the
+    columns of a file written for a model with its own coordinate names (``model.osim``).
+    """
+    path = Path(path)
+    lines = _read_text(path)
+    header, end, names, sep = storage_header(path, lines)
     columns = _plan_columns(path, names[1:], end + 2, coordinate_map)
     data = _parse_rows(path, lines[end + 2:], end + 3, len(names), sep)
     degrees = header.get("indegrees", "no").lower()
