@@ -28,6 +28,7 @@ _PREDICT = {
     ("PredictConfig", "workers", 0): "0: all cores",
     ("PredictConfig", "ray_address", ""): "'' starts a local Ray",
     ("PredictConfig", "ray_address", "wrong"): "an address, checked when Ray connects",
+    ("PredictConfig", "min_improvement", 0): "any improvement of the secondary criterion counts",
 }
 #: (class, field, value) accepted, each with its documented meaning.
 DOCUMENTED = {
@@ -53,7 +54,8 @@ DOCUMENTED = {
     ("Objective", "device_constraint_weight", 0): "device constraints reported, not counted",
     ("Objective", "device_tolerance_deg", 0): "a device's constraint at its exact angle",
     **{(c, "weight", 0): "weight 0: the term is not scored"
-       for c in ("Heading", "Speed", "GrfSymmetry", "Effort", "Flight", "GrfPeak")},
+       for c in ("Heading", "Speed", "GrfSymmetry", "Flight", "GrfPeak")},
+    **{("Secondary", k, 0): "weight 0: the term does not rank the feasible gaits" for k in ("preserve", "effort")},
     ("Heading", "tolerance_deg_per_cycle", 0): "no tolerance", ("GrfSymmetry", "tolerance_pct", 0): "no tolerance",
     ("Flight", "tolerance_pct", 0): "no tolerance",
     **{(c, k, v): "an offset bound (deg or m)" for c in ("SearchCoordinate", "CoordinateBounds") for k in ("low", "high")
@@ -143,7 +145,7 @@ def test_the_walk_covers_every_config_class():
     assert names == {"PredictConfig", "ScenarioConfig", "SimConfig", "ModelConfig", "ObjectiveConfig", "Term",
                      "PPOConfig", "EnvConfig", "RewardConfig", "FitConfig", "ModificationSpace", "CoordinateBounds",
                      "ConditionConfig", "JointStop", "JointLock", "TorqueLimit", "AddedMass", "Sole", "Scenario",
-                     "Objective", "Constraint", "Heading", "Speed", "GrfSymmetry", "Effort", "Flight", "GrfPeak",
+                     "Objective", "Constraint", "Heading", "Speed", "GrfSymmetry", "Secondary", "Flight", "GrfPeak",
                      "Search", "SearchCoordinate"}
 
 
