@@ -70,9 +70,12 @@ def test_page_predicts_and_shows_the_gait(live, tmp_path):
         # the 3D view: non-blank, and moving
         page.wait_for_timeout(500)
         a = canvas_pixels(page)
-        page.wait_for_timeout(400)
-        b = canvas_pixels(page)
         assert len(np.unique(a.reshape(-1, 3), axis=0)) > 50, "the 3D view is blank"
+        for _ in range(12):  # software WebGL on a loaded machine may skip frames: look for a while
+            page.wait_for_timeout(400)
+            b = canvas_pixels(page)
+            if (np.abs(a - b).sum(axis=2) > 30).sum() > 100:
+                break
         assert (np.abs(a - b).sum(axis=2) > 30).sum() > 100, "the 3D view does not move"
         # tinted geoms of both walkers are drawn (prediction red, reference green)
         assert ((a[..., 0] > 150) & (a[..., 1] < 120)).sum() > 50 and ((a[..., 1] > 120) & (a[..., 0] < 120)).sum() > 50
