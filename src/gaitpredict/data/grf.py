@@ -17,7 +17,6 @@ Every malformed input is a one-line ``DataFormatError`` naming the file.
 from __future__ import annotations
 
 import re
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import numpy as np
 
 from gaitpredict.data.readers import _parse_rows, _read_text, storage_header
 from gaitpredict.errors import DataFormatError
+from gaitpredict.model.osim_xml import xml_root
 
 #: A foot is loaded while its vertical force exceeds this (N), as ``SimConfig.contact_threshold_n``.
 CONTACT_N = 20.0
@@ -69,13 +69,7 @@ class GroundForces:
 
 def _loads_sides(path: Path) -> dict[str, str]:
     """force identifier -> side, from an ExternalLoads .xml."""
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise DataFormatError(path, f"malformed XML ({exc}); expected OpenSim ExternalLoads",
-                              line=exc.position[0]) from None
-    except OSError as exc:
-        raise DataFormatError(path, f"cannot read file ({exc.strerror})") from None
+    root = xml_root(path, "OpenSim ExternalLoads")
     out = {}
     for ef in root.iter("ExternalForce"):
         ident = (ef.findtext("force_identifier") or "").strip()

@@ -139,15 +139,20 @@ def rotation(ori) -> np.ndarray:
     return Rotation.from_euler("XYZ", ori).as_matrix()
 
 
-def parse(path: Path):
-    rd = Reader(path)
+def xml_root(path: Path, expected: str) -> ET.Element:
+    """The root element of an XML file; unreadable or malformed XML is one line naming the file
+    and what was ``expected``."""
     try:
-        root = ET.parse(path).getroot()
+        return ET.parse(path).getroot()
     except ET.ParseError as exc:
-        raise DataFormatError(path, f"malformed XML ({exc}); expected an OpenSim model (.osim)",
-                              line=exc.position[0]) from None
+        raise DataFormatError(path, f"malformed XML ({exc}); expected {expected}", line=exc.position[0]) from None
     except OSError as exc:
         raise DataFormatError(path, f"cannot read file ({exc.strerror})") from None
+
+
+def parse(path: Path):
+    rd = Reader(path)
+    root = xml_root(path, "an OpenSim model (.osim)")
     model = root if root.tag == "Model" else root.find("Model")
     if model is None:
         rd.fail(f"expected an <OpenSimDocument> with a <Model>, found <{root.tag}>")
