@@ -106,6 +106,30 @@ def test_variation_is_random_and_never_pairs_a_stop_with_its_joints_reference(li
     assert drawn["offsets"] >= set(C.ACTUATED)
 
 
+def test_held_stops_clip_their_joints_reference_into_the_stop(library):
+    from gaitpredict.policy.env import EnvConfig, draw_variation
+
+    cfg = EnvConfig(variation_share=1.0, stop_count=(1, 2), stop_held=1.0)
+    rng = np.random.default_rng(5)
+    phases = np.linspace(0, 1, 200)
+    for _ in range(100):
+        curves, condition, what = draw_variation(library[0], cfg, rng)
+        assert what["held"] == what["stops"]
+        changed = {n for j, n in enumerate(curves.coordinate_names)
+                   if not np.array_equal(curves.values[j], library[0].values[j])}
+        assert changed == set(what["offsets"]) | set(what["held"])
+        for name, lo, hi, _ in condition.stops:  # the reference crossed the stop; the held curve never does
+            j = 6 + C.ACTUATED.index(name)
+            q, q0 = curves.targets(phases)[:, j], library[0].targets(phases)[:, j]
+            assert q0.min() < lo or q0.max() > hi
+            assert lo - 1e-6 <= q.min() and q.max() <= hi + 1e-6
+    # with no held share the draws are those of the plain variation, one for one
+    a = draw_variation(library[0], EnvConfig(variation_share=1.0), np.random.default_rng(9))
+    b = draw_variation(library[0], EnvConfig(variation_share=1.0, stop_held=0.0), np.random.default_rng(9))
+    np.testing.assert_array_equal(a[0].values, b[0].values)
+    assert a[1] == b[1] and a[2]["held"] == []
+
+
 def test_varied_episode_applies_its_condition_and_a_plain_one_clears_it(library):
     from gaitpredict.policy.env import EnvConfig, ImitationEnv
 
