@@ -22,6 +22,28 @@ def test_env_registered_and_steps(library):
     assert 0.0 < r <= 1.1 and not trunc
 
 
+def test_grf_shape_term_rewards_the_measured_loading_and_is_off_by_default():
+    from gaitpredict.policy import reward as R
+
+    stance = R.StancePhases(0.03)
+    phases = np.array([0.02, 0.25, 0.55, 0.9])
+    ref = stance.grf_at(phases)
+    assert ref[1, 0] > 0.6 and ref[1, 1] < 0.05  # mid-stance right, left in swing
+    np.testing.assert_allclose(stance.grf_at(phases + 0.5)[:, 1], ref[:, 0])  # left = right half a cycle later
+    on_curve = np.repeat(ref[:, None, :], 16, axis=1)
+    impact = on_curve.copy()
+    impact[:, :4, :] += 1.5  # a landing spike over the interval's first steps
+    before, st = np.ones((4, 2), bool), stance.at(phases)
+    cfg = R.RewardConfig(w_grf_shape=0.1)
+    a = R.contact_terms(on_curve, 0.03, st, before, cfg, ref)
+    b = R.contact_terms(impact, 0.03, st, before, cfg, ref)
+    np.testing.assert_allclose(a["grf_shape"], 1.0)
+    np.testing.assert_allclose(b["grf_shape"], np.exp(-4.0 * 2 * 4 * 1.5**2 / 32))
+    off = R.contact_terms(impact, 0.03, st, before, R.RewardConfig(), ref)
+    assert "grf_shape" not in off
+    np.testing.assert_allclose(b["total"] - off["total"], 0.1 * b["grf_shape"])
+
+
 def test_env_reference_state_initialisation_is_on_reference(library):
     from gaitpredict.policy.env import ImitationEnv
 

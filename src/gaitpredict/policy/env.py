@@ -198,7 +198,8 @@ def step_envs(envs: list[ImitationEnv], actions: np.ndarray):
     grf = np.stack([s.interval_grf_n(e._grf) for s, e in zip(sims, envs)]) / first.body_weight_n
     threshold = first.cfg.sim.contact_threshold_n / first.body_weight_n
     before = np.array([e._feet_on for e in envs])
-    contact = R.contact_terms(grf, threshold, first.stance.at(phases), before, first.cfg.reward)
+    contact = R.contact_terms(grf, threshold, first.stance.at(phases), before, first.cfg.reward,
+                              first.stance.grf_at(phases))
     for e, g in zip(envs, grf):
         e._feet_on = g[-1] > threshold
     total = t.pop("total") + contact.pop("total")

@@ -1,16 +1,20 @@
 """Imitation reward (DeepMimic form, Peng et al. 2018) as pure functions returning every term.
 
 r = w_pose r_pose + w_vel r_vel + w_end r_end + w_com r_com - w_torque * (sum |tau| / sum limits)
-    + w_contact r_contact - w_grf excess - w_flight flight - w_bounce bounce
+    + w_contact r_contact - w_grf excess - w_flight flight - w_bounce bounce + w_grf_shape r_grf_shape
 
-and three terms that human walking needs and kinematics alone do not give (``contact_terms``):
+and four terms that human walking needs and kinematics alone do not give (``contact_terms``):
 ``r_contact``, the share of feet whose contact state at the end of the control interval matches the
 measured stance phases (right foot on the ground where the measured vertical GRF of the C0 cycles
 exceeds the contact threshold, the left half a cycle later); ``excess``, by how many body weights
 the interval's largest vertical GRF of either foot exceeds ``grf_limit_bw`` (at most 1); ``flight``,
 1 when both feet were off the ground at any physics step of the interval; ``bounce``, the contact
 changes of each foot in the interval (from its state at the end of the previous one) beyond one,
-summed over the feet: a foot that touches down once per stride changes at most once an interval.
+summed over the feet: a foot that touches down once per stride changes at most once an interval;
+``r_grf_shape = exp(-scale_grf_shape * mean (g - g_ref)^2)``, the vertical GRF of both feet (BW)
+at every physics step of the interval against the measured mean curve at the interval's end
+phase (the right foot's curve, the left's half a cycle later): a heel that lands softly and loads
+over the first tenth of the cycle as people's do, instead of a landing impact.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ FEATURE_SAMPLES = 256
 
 @checked(w_pose=NON_NEGATIVE, w_vel=NON_NEGATIVE, w_end=NON_NEGATIVE, w_com=NON_NEGATIVE, w_torque=NON_NEGATIVE,
          scale_pose=POSITIVE, scale_vel=POSITIVE, scale_end=POSITIVE, scale_com=POSITIVE, w_contact=NON_NEGATIVE,
-         w_grf=NON_NEGATIVE, w_flight=NON_NEGATIVE, w_bounce=NON_NEGATIVE, grf_limit_bw=POSITIVE)
+         w_grf=NON_NEGATIVE, w_flight=NON_NEGATIVE, w_bounce=NON_NEGATIVE, grf_limit_bw=POSITIVE,
+         w_grf_shape=NON_NEGATIVE, scale_grf_shape=POSITIVE)
 @dataclass(frozen=True)
 class RewardConfig:
     """Weights and scales of the imitation reward (defaults: DeepMimic's)."""
@@ -51,6 +56,8 @@ class RewardConfig:
     w_flight: float = 0.2
     w_bounce: float = 0.1
     grf_limit_bw: float = 1.2
+    w_grf_shape: float = 0.0
+    scale_grf_shape: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -132,19 +139,28 @@ class StancePhases:
         g = realism.measured_grf_bw(subject)
         g = realism.measured_grf_bw() if g is None else g
         x = np.linspace(0.0, 1.0, g.shape[0])
-        right = np.interp((np.arange(self.SAMPLES) + 0.5) / self.SAMPLES, x, g) > threshold_bw
-        self.table = np.stack([right, np.roll(right, self.SAMPLES // 2)], axis=1)
+        right = np.interp((np.arange(self.SAMPLES) + 0.5) / self.SAMPLES, x, g)
+        self.grf = np.stack([right, np.roll(right, self.SAMPLES // 2)], axis=1)
+        self.table = self.grf > threshold_bw
+
+    def _bins(self, phases: np.ndarray) -> np.ndarray:
+        return ((np.asarray(phases) % 1.0) * self.SAMPLES).astype(np.intp) % self.SAMPLES
 
     def at(self, phases: np.ndarray) -> np.ndarray:
         """(E x 2) booleans: right and left foot in stance at each phase."""
-        return self.table[((np.asarray(phases) % 1.0) * self.SAMPLES).astype(np.intp) % self.SAMPLES]
+        return self.table[self._bins(phases)]
+
+    def grf_at(self, phases: np.ndarray) -> np.ndarray:
+        """(E x 2) the measured mean vertical GRF (BW) of the right and left foot at each phase."""
+        return self.grf[self._bins(phases)]
 
 
 def contact_terms(grf_bw: np.ndarray, threshold_bw: float, stance: np.ndarray, before: np.ndarray,
-                  cfg: RewardConfig) -> dict[str, np.ndarray]:
+                  cfg: RewardConfig, grf_ref_bw: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The contact terms (module docstring) from each environment's vertical GRF of both feet at
     every physics step of the interval, (E x steps x 2) in body weights, the measured stance state
-    at its end, (E x 2), and each foot's contact state at the end of the previous interval, (E x 2)."""
+    at its end, (E x 2), each foot's contact state at the end of the previous interval, (E x 2), and
+    the measured vertical GRF at its end, (E x 2; needed when ``w_grf_shape`` > 0)."""
     on = grf_bw > threshold_bw
     changes = np.sum(np.diff(np.concatenate([before[:, None, :], on], axis=1), axis=1) != 0, axis=1)
     t = {"contact": np.mean(on[:, -1, :] == stance, axis=1),
@@ -153,6 +169,9 @@ def contact_terms(grf_bw: np.ndarray, threshold_bw: float, stance: np.ndarray, b
          "bounce": np.maximum(changes - 1, 0).sum(axis=1).astype(float)}
     t["total"] = (cfg.w_contact * t["contact"] - cfg.w_grf * t["grf_excess"] - cfg.w_flight * t["flight"]
                   - cfg.w_bounce * t["bounce"])
+    if cfg.w_grf_shape > 0:
+        t["grf_shape"] = np.exp(-cfg.scale_grf_shape * np.mean((grf_bw - grf_ref_bw[:, None, :]) ** 2, axis=(1, 2)))
+        t["total"] = t["total"] + cfg.w_grf_shape * t["grf_shape"]
     return t
 
 
