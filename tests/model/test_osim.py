@@ -14,7 +14,7 @@ from gaitpredict import coordinates as C
 from gaitpredict.cli import main
 from gaitpredict.data import preprocess, readers
 from gaitpredict.errors import DataFormatError
-from gaitpredict.model import osim, osim_xml, skeleton
+from gaitpredict.model import osim, osim_functions, skeleton
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
@@ -234,7 +234,7 @@ def test_malformed_xml_and_cli(tmp_path, capsys):
 def test_fmm_spline_matches_a_cubic():
     # Forsythe-Malcolm-Moler end conditions reproduce a cubic exactly
     x = np.array([-2.0, -1.2, -0.5, 0.1, 0.9, 2.0])
-    f = osim_xml.fmm_spline(x, x ** 3 - 2 * x)
+    f = osim_functions.fmm_spline(x, x ** 3 - 2 * x)
     for q in (-1.7, -0.3, 0.0, 0.5, 1.9):
         assert f(q) == pytest.approx(q ** 3 - 2 * q, abs=1e-12)
     assert math.isclose(f(0.1), 0.1 ** 3 - 0.2)

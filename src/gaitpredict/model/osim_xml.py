@@ -11,6 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gaitpredict.errors import DataFormatError
+from gaitpredict.model.osim_functions import parse_function
 
 _Z = (0.0, 0.0, 1.0)
 
@@ -62,76 +63,6 @@ def transform_function(rd: Reader, axis_elem: ET.Element, what: str):
             return "constant", (lambda q: 0.0), 0.0
         fun = inner[0]
     return parse_function(rd, fun, what)
-
-
-def parse_function(rd: Reader, fun: ET.Element, what: str):
-    tag = fun.tag
-    if tag == "Constant":
-        v = rd.numbers(fun, "value", what, 1)[0]
-        return "constant", (lambda q, v=v: v), 0.0
-    if tag == "LinearFunction":
-        a, b = rd.numbers(fun, "coefficients", what, 2)
-        if b != 0.0:
-            rd.fail(f"{what}: LinearFunction with an offset ({b:g}) is not supported; expected coefficients 'a 0'")
-        return "linear", (lambda q, a=a: a * q), a
-    if tag == "MultiplierFunction":
-        scale = rd.numbers(fun, "scale", what, 1)[0]
-        inner = fun.find("function")
-        inner = list(inner)[0] if inner is not None and len(inner) else None
-        if inner is None:
-            rd.fail(f"{what}: MultiplierFunction without a function")
-        kind, f, slope = parse_function(rd, inner, what)
-        return kind, (lambda q, f=f, s=scale: s * f(q)), slope * scale
-    if tag in ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction"):
-        x = np.array(rd.numbers(fun, "x", what))
-        y = np.array(rd.numbers(fun, "y", what))
-        if x.size != y.size or x.size < 2 or np.any(np.diff(x) <= 0):
-            rd.fail(f"{what}: {tag} expected increasing x and as many y values")
-        f = (lambda q, x=x, y=y: float(np.interp(q, x, y))) if tag == "PiecewiseLinearFunction" else fmm_spline(x, y)
-        return "spline", f, float("nan")
-    rd.fail(f"{what}: transform function {tag} is not supported; expected Constant, LinearFunction, "
-            "MultiplierFunction or a spline")
-
-
-def fmm_spline(x: np.ndarray, y: np.ndarray):
-    """The cubic spline of SIMM and OpenSim's SimmSpline (Forsythe, Malcolm and Moler 1977: end
-    third derivatives from the cubics through the first and last four points)."""
-    n = x.size
-    if n < 3:
-        return lambda q: float(np.interp(q, x, y))
-    d = np.diff(x)
-    b = np.empty(n)
-    c = np.zeros(n)
-    b[0], b[-1] = -d[0], -d[-1]
-    slopes = np.diff(y) / d
-    b[1:-1] = 2 * (d[:-1] + d[1:])
-    c[1:-1] = slopes[1:] - slopes[:-1]
-    if n > 3:
-        c0 = c[2] / (x[3] - x[1]) - c[1] / (x[2] - x[0])
-        cn = c[-2] / (x[-1] - x[-3]) - c[-3] / (x[-2] - x[-4])
-        c[0] = c0 * d[0] ** 2 / (x[3] - x[0])
-        c[-1] = -cn * d[-1] ** 2 / (x[-1] - x[-4])
-    dd = np.append(d, d[-1])
-    for i in range(1, n):
-        t = dd[i - 1] / b[i - 1]
-        b[i] -= t * dd[i - 1]
-        c[i] -= t * c[i - 1]
-    sigma = np.empty(n)
-    sigma[-1] = c[-1] / b[-1]
-    for i in range(n - 2, -1, -1):
-        sigma[i] = (c[i] - dd[i] * sigma[i + 1]) / b[i]
-    bb = np.empty(n)
-    bb[:-1] = slopes - d * (sigma[1:] + 2 * sigma[:-1])
-    bb[-1] = slopes[-1] + d[-1] * (sigma[-2] + 2 * sigma[-1])
-    cc = 3 * sigma
-    ddd = np.append((sigma[1:] - sigma[:-1]) / d, (sigma[-1] - sigma[-2]) / d[-1])
-
-    def f(q: float) -> float:
-        i = int(np.clip(np.searchsorted(x, q, side="right") - 1, 0, n - 1))
-        h = q - x[i]
-        return float(y[i] + h * (bb[i] + h * (cc[i] + h * ddd[i])))
-
-    return f
 
 
 def rotation(ori) -> np.ndarray:
