@@ -138,7 +138,7 @@ def add_commands(sub) -> None:
     m = sub.add_parser("model", help="the subject's skeleton: build it from an OpenSim model").add_subparsers(
         dest="model_cmd", required=True)
     b = m.add_parser("build", help="read an OpenSim model (.osim) into segment figures and a MuJoCo model")
-    b.add_argument("model", help="OpenSim model file (.osim), gait2392 family")
+    b.add_argument("model", help="OpenSim model file (.osim), gait2392 or Rajagopal family")
     b.add_argument("--out", default=None, metavar="DIR", help="output folder (default: the model file's stem)")
     b.set_defaults(func=cmd_model_build)
 

@@ -36,7 +36,7 @@ MAX_AXIS_ANGLE_DEG = 45.0
 WALKING_KNEE_RAD = (-math.radians(75.0), 0.0)
 #: Range given to a coordinate the model lacks (rad).
 DEFAULT_RANGE_RAD = (-math.pi / 2, math.pi / 2)
-SUPPORTED_JOINTS = ("CustomJoint", "PinJoint", "WeldJoint")
+SUPPORTED_JOINTS = ("CustomJoint", "PinJoint", "UniversalJoint", "WeldJoint")
 
 
 def _mirror(axis) -> tuple[float, float, float]:

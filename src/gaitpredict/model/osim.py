@@ -11,12 +11,15 @@ by coordinate names; each rotational coordinate is matched to the joint's canoni
 it is closest to, named after it, and its sign is the sign of its axis against the canonical one:
 a model whose ``knee_flex_r`` turns about -z (positive in flexion) gives ``knee_angle_r`` with sign
 -1. Supported: OpenSim 3 (joints inside bodies) and OpenSim 4 (JointSet with offset frames) files
-of the gait2392 family: ``CustomJoint`` with a ``SpatialTransform``, ``PinJoint``, ``WeldJoint``.
-Approximations, each written in the figures' ``notes``:
+of the gait2392 and Rajagopal families: ``CustomJoint`` with a ``SpatialTransform``, ``PinJoint``,
+``UniversalJoint``, ``WeldJoint``. Approximations, each written in the figures' ``notes``:
 
 - a translation that is a function of a coordinate (gait2392's knee: the tibia slides along the
   femur with the knee angle) is frozen at the coordinate's default value: a pin joint; the note
   gives how far the knee centre moves over the walking range in the model;
+- a coupled knee (Rajagopal's walker knee) is a pin about its flexion axis, its centre fitted to
+  the model's motion, its error measured and kept in ``knee_pins`` (``knee_pin``);
+- a patella (on the femur, coupled to the knee) is dropped, its mass given to the femur (``patella``);
 - a model without arms (OpenSim's gait tutorial subject: the torso carries head, arms and trunk)
   gets subject1's arms scaled to its leg length and body mass, their mass taken from the torso so the
   total stays the model's;
@@ -37,6 +40,7 @@ import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.errors import DataFormatError
+from gaitpredict.model import knee_pin, patella
 from gaitpredict.model import osim_xml as X
 from gaitpredict.model.joints import (
     ARM_BODIES,
@@ -46,7 +50,6 @@ from gaitpredict.model.joints import (
     MAX_AXIS_ANGLE_DEG,
     PELVIS_TRANSLATIONS,
     SUPPORTED_JOINTS,
-    WALKING_KNEE_RAD,
     base_of,
     canonical,
     side_of,
@@ -69,6 +72,9 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
     coordinate_map: dict[str, list] = {}
     bodies: dict[str, dict] = {}
     seen_children: set[str] = set()
+    knees: list[knee_pin.CoupledKnee] = []
+    patellae: list[patella.Patella] = []
+    defaults: dict[str, float] = {}
     for joint, owner in raw_joints:
         jname = joint.get("name", "")
         jtype = joint.tag
@@ -77,6 +83,12 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
             rd.fail(f"{what}: joint type {jtype} is not supported; expected one of {', '.join(SUPPORTED_JOINTS)}")
         parent, pt, po, child, ct, co = X.joint_frames(rd, joint, owner, what)
         key = (base_of(parent), base_of(child))
+        coords = X.coordinates(rd, joint, what)
+        defaults |= {k: v["default"] for k, v in coords.items()}
+        rot, trans = X.transform_axes(rd, joint, jtype, coords, what)
+        if key == ("femur", "patella") and child in raw_bodies:
+            patellae.append(patella.read(rd, what, jname, parent, child, coords, rot, trans, (pt, po, ct, co)))
+            continue
         if key not in JOINTS or (side_of(parent) and side_of(parent) != side_of(child)):
             rd.fail(f"{what} connects {parent} to {child}: not a joint of the gait2392 skeleton "
                     f"(expected e.g. pelvis-femur_r, femur_r-tibia_r, tibia_r-talus_r)")
@@ -85,15 +97,17 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
         if child in seen_children:
             rd.fail(f"{what}: body {child} has a second parent joint (closed chains are not supported)")
         seen_children.add(child)
-        if any(abs(v) > 1e-12 for v in ct):
+        knee = knee_pin.read(rd, what, jname, child, coords, rot, trans, (pt, po, ct, co)) if key[1] == "tibia" else None
+        if knee is not None:  # fitted below, once the ankle's location is known
+            knees.append(knee)
+            rot, trans = [r for r in rot if r[2] == "linear"], []
+        if knee is None and any(abs(v) > 1e-12 for v in ct):
             rd.fail(f"{what}: the joint frame is offset from {child}'s origin by {ct}; expected 0 0 0 "
                     "(gait2392 models place the joint at the child's origin)")
         if not np.allclose(X.rotation(po), X.rotation(co), atol=1e-9):
             rd.fail(f"{what}: parent and child joint frames are oriented differently ({po} vs {co}); "
                     "expected equal orientations (the skeleton's bodies keep their parent's orientation)")
         R = X.rotation(po)
-        coords = X.coordinates(rd, joint, what)
-        rot, trans = X.transform_axes(rd, joint, jtype, coords, what)
         body = _figure_body(rd, raw_bodies[child], parent, f"body {child}")
         location = np.array(pt, dtype=float)
         side = side_of(child)
@@ -126,8 +140,8 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
         body["coordinates"], body["rotation_axes"] = _match_axes(rd, what, key, side, axes, coords, coordinate_map,
                                                                  notes)
         if frozen:
-            notes.append(_frozen_note(jname, frozen, coords, coordinate_map[frozen[0][0]][1]
-                                      if frozen[0][0] in coordinate_map else 1.0))
+            notes.append(knee_pin.frozen_note(jname, frozen, coords, coordinate_map[frozen[0][0]][1]
+                                              if frozen[0][0] in coordinate_map else 1.0))
         if key == ("ground", "pelvis"):
             for name, slope, cname in _match_translations(rd, what, trans):
                 lo, hi = coords[name]["range"]
@@ -141,10 +155,16 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
     if missing:
         rd.fail(f"expected the gait2392 bodies {', '.join(LEG_BODIES)} each with a joint to its parent; "
                 f"missing: {', '.join(missing)}")
+    pins = {}
+    for knee in knees:
+        pins[knee.joint], note = knee_pin.apply(knee, bodies, knee.child.replace("tibia", "talus"),
+                                                coordinate_map[knee.coordinate][1])
+        notes.append(note)
+    notes += patella.drop(rd, patellae, X.constraints(rd, model), defaults, raw_bodies, bodies)
     arms = [b for b in ARM_BODIES if b in bodies]
     if arms and len(arms) != len(ARM_BODIES):
         rd.fail(f"expected all arm bodies ({', '.join(ARM_BODIES)}) or none; found only {', '.join(arms)}")
-    extra = sorted(set(raw_bodies) - set(bodies) - {"ground"})
+    extra = sorted(set(raw_bodies) - set(bodies) - {"ground"} - {p.body for p in patellae})
     if extra:
         rd.fail(f"bodies without a joint to the skeleton: {', '.join(extra)}")
     total = float(sum(b["mass"] for b in raw_bodies.values()))
@@ -164,6 +184,7 @@ def read_figures(path: str | Path, *, template: dict | None = None) -> dict:
         "bodies": {b: bodies[b] for b in (LEG_BODIES[:11] + ("torso",) + ARM_BODIES) if b in bodies},
         "contacts": contacts,
         "coordinate_map": coordinate_map,
+        "knee_pins": pins,
         "notes": notes,
     }
 
@@ -219,20 +240,6 @@ def _match_translations(rd, what, trans) -> list[tuple[str, float, str]]:
     if sorted(c for _, _, c in out) != sorted(n for n, _ in PELVIS_TRANSLATIONS):
         rd.fail(f"{what}: expected three pelvis translations along x, y and z")
     return out
-
-
-def _frozen_note(jname: str, frozen, coords, sign: float) -> str:
-    """The pin approximation of a coordinate-driven translation and its error over walking
-    (``sign``: the coordinate's against gait2392's, whose knee is negative in flexion)."""
-    name = frozen[0][0]
-    q0 = coords[name]["default"]
-    lo, hi = coords[name]["range"]
-    walk = sorted(sign * v for v in WALKING_KNEE_RAD)
-    grid = np.linspace(max(lo, walk[0]), min(hi, walk[1]), 151)
-    moved = max(float(np.linalg.norm(sum(axis * (f(q) - f(q0)) for _, axis, f in frozen))) for q in grid)
-    return (f"joint {jname}: its translation (a spline of {name}) is frozen at {name} = {math.degrees(q0):.0f} deg, "
-            f"a pin joint; over {math.degrees(grid[0]):.0f}..{math.degrees(grid[-1]):.0f} deg the model's joint "
-            f"centre moves by up to {1000 * moved:.1f} mm")
 
 
 def _leg_length(bodies: dict) -> float:
@@ -312,7 +319,6 @@ def coordinate_map(figures: dict) -> dict[str, tuple[str, float]]:
 # -- the MuJoCo model ----------------------------------------------------------------------------
 
 
-
 def mjcf(figures: dict, cfg=None) -> str:
     """MJCF text of the skeleton with these figures (``skeleton.build_mjcf``'s layout)."""
     from gaitpredict.model import skeleton
@@ -324,7 +330,7 @@ def build(path: str | Path, out_dir: str | Path) -> dict:
     """Read an OpenSim model and write ``figures.json`` and ``model.xml`` (MJCF) into ``out_dir``.
 
     Returns a summary: paths, total mass (kg) of the .osim and of the compiled MuJoCo model,
-    degrees of freedom and the notes.
+    degrees of freedom, the coupled knees' pins and their errors (``knee_pin``) and the notes.
     """
     import mujoco
 
@@ -341,4 +347,5 @@ def build(path: str | Path, out_dir: str | Path) -> dict:
     xml_path.write_text(text + "\n")
     return {"figures": str(fig_path), "mjcf": str(xml_path), "model": figures["model_name"],
             "total_mass_kg": figures["total_mass_kg"], "mujoco_mass_kg": float(model.body_mass.sum()),
-            "nq": int(model.nq), "nv": int(model.nv), "nu": int(model.nu), "notes": figures["notes"]}
+            "nq": int(model.nq), "nv": int(model.nv), "nu": int(model.nu), "knee_pins": figures["knee_pins"],
+            "notes": figures["notes"]}

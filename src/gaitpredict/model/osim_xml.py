@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from gaitpredict.errors import DataFormatError
 from gaitpredict.model.osim_functions import parse_function
 
-_Z = (0.0, 0.0, 1.0)
+_X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
 class Reader:
@@ -158,6 +158,10 @@ def transform_axes(rd: Reader, joint: ET.Element, jtype: str, coords: dict, what
         if len(coords) != 1:
             rd.fail(f"{what}: expected one coordinate, found {len(coords)}")
         return [(next(iter(coords)), np.array(_Z), "linear", (lambda q: q), 1.0)], []
+    if jtype == "UniversalJoint":  # about the joint frame's x, then about its y as the first turned it
+        if len(coords) != 2:
+            rd.fail(f"{what}: expected two coordinates, found {len(coords)}")
+        return [(name, np.array(axis), "linear", (lambda q: q), 1.0) for name, axis in zip(coords, (_X, _Y))], []
     rot, trans = [], []
     st = joint.find("SpatialTransform")
     if st is None:
@@ -183,3 +187,45 @@ def transform_axes(rd: Reader, joint: ET.Element, jtype: str, coords: dict, what
         entry = (name, axis, kind, f, slope)
         (rot if axname.startswith("rotation") else trans).append(entry)
     return rot, trans
+
+
+def joint_pose(rot, trans, values: dict, frames) -> tuple[np.ndarray, np.ndarray]:
+    """The child body's orientation (3 x 3) and origin (m) in the parent body's frame for the
+    joint's coordinate ``values`` (rad or m): OpenSim's SpatialTransform, rotations about their axes
+    in sequence, each axis in the frame the previous ones turned (body-fixed), translations along
+    their axes in the parent's joint frame. ``rot``, ``trans``: ``transform_axes``'s; ``frames``:
+    (parent translation, parent orientation, child translation, child orientation) of the joint."""
+    pt, po, ct, co = frames
+    R = np.eye(3)
+    for name, axis, _, f, _ in rot:
+        R = R @ Rotation.from_rotvec(axis * f(values[name] if name else 0.0)).as_matrix()
+    t = np.zeros(3)
+    for name, axis, _, f, _ in trans:
+        t = t + axis * f(values[name] if name else 0.0)
+    Rp, Rc = rotation(po), rotation(co)
+    return Rp @ R @ Rc.T, np.asarray(pt, dtype=float) + Rp @ (t - R @ Rc.T @ np.asarray(ct, dtype=float))
+
+
+def constraints(rd: Reader, model: ET.Element) -> list[dict]:
+    """The model's enforced constraints: tag, name and, for a CoordinateCouplerConstraint, its
+    independent coordinates, dependent coordinate and function (dependent = scale * f(independent))."""
+    out = []
+    cset = model.find("ConstraintSet/objects")
+    for c in [] if cset is None else list(cset):
+        name = c.get("name", "")
+        what = f"constraint {name} ({c.tag})"
+        if (rd.text(c, "isEnforced", what, default="true").lower() == "false"
+                or rd.text(c, "isDisabled", what, default="false").lower() == "true"):  # OpenSim 4 / 3
+            continue
+        entry = {"tag": c.tag, "name": name, "what": what}
+        if c.tag == "CoordinateCouplerConstraint":
+            holder = c.find("coupled_coordinates_function")
+            fun = list(holder)[0] if holder is not None and len(holder) else None
+            if fun is None:
+                rd.fail(f"{what}: expected a <coupled_coordinates_function>")
+            entry |= {"independent": rd.text(c, "independent_coordinate_names", what).split(),
+                      "dependent": rd.text(c, "dependent_coordinate_name", what),
+                      "function": parse_function(rd, fun, what)[1],
+                      "scale": rd.numbers(c, "scale_factor", what, 1, default="1")[0]}
+        out.append(entry)
+    return out
