@@ -11,8 +11,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gaitpredict.errors import DataFormatError
+from gaitpredict.model.osim_functions import parse_function
 
-_Z = (0.0, 0.0, 1.0)
+_X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
 class Reader:
@@ -62,76 +63,6 @@ def transform_function(rd: Reader, axis_elem: ET.Element, what: str):
             return "constant", (lambda q: 0.0), 0.0
         fun = inner[0]
     return parse_function(rd, fun, what)
-
-
-def parse_function(rd: Reader, fun: ET.Element, what: str):
-    tag = fun.tag
-    if tag == "Constant":
-        v = rd.numbers(fun, "value", what, 1)[0]
-        return "constant", (lambda q, v=v: v), 0.0
-    if tag == "LinearFunction":
-        a, b = rd.numbers(fun, "coefficients", what, 2)
-        if b != 0.0:
-            rd.fail(f"{what}: LinearFunction with an offset ({b:g}) is not supported; expected coefficients 'a 0'")
-        return "linear", (lambda q, a=a: a * q), a
-    if tag == "MultiplierFunction":
-        scale = rd.numbers(fun, "scale", what, 1)[0]
-        inner = fun.find("function")
-        inner = list(inner)[0] if inner is not None and len(inner) else None
-        if inner is None:
-            rd.fail(f"{what}: MultiplierFunction without a function")
-        kind, f, slope = parse_function(rd, inner, what)
-        return kind, (lambda q, f=f, s=scale: s * f(q)), slope * scale
-    if tag in ("SimmSpline", "NaturalCubicSpline", "GCVSpline", "PiecewiseLinearFunction"):
-        x = np.array(rd.numbers(fun, "x", what))
-        y = np.array(rd.numbers(fun, "y", what))
-        if x.size != y.size or x.size < 2 or np.any(np.diff(x) <= 0):
-            rd.fail(f"{what}: {tag} expected increasing x and as many y values")
-        f = (lambda q, x=x, y=y: float(np.interp(q, x, y))) if tag == "PiecewiseLinearFunction" else fmm_spline(x, y)
-        return "spline", f, float("nan")
-    rd.fail(f"{what}: transform function {tag} is not supported; expected Constant, LinearFunction, "
-            "MultiplierFunction or a spline")
-
-
-def fmm_spline(x: np.ndarray, y: np.ndarray):
-    """The cubic spline of SIMM and OpenSim's SimmSpline (Forsythe, Malcolm and Moler 1977: end
-    third derivatives from the cubics through the first and last four points)."""
-    n = x.size
-    if n < 3:
-        return lambda q: float(np.interp(q, x, y))
-    d = np.diff(x)
-    b = np.empty(n)
-    c = np.zeros(n)
-    b[0], b[-1] = -d[0], -d[-1]
-    slopes = np.diff(y) / d
-    b[1:-1] = 2 * (d[:-1] + d[1:])
-    c[1:-1] = slopes[1:] - slopes[:-1]
-    if n > 3:
-        c0 = c[2] / (x[3] - x[1]) - c[1] / (x[2] - x[0])
-        cn = c[-2] / (x[-1] - x[-3]) - c[-3] / (x[-2] - x[-4])
-        c[0] = c0 * d[0] ** 2 / (x[3] - x[0])
-        c[-1] = -cn * d[-1] ** 2 / (x[-1] - x[-4])
-    dd = np.append(d, d[-1])
-    for i in range(1, n):
-        t = dd[i - 1] / b[i - 1]
-        b[i] -= t * dd[i - 1]
-        c[i] -= t * c[i - 1]
-    sigma = np.empty(n)
-    sigma[-1] = c[-1] / b[-1]
-    for i in range(n - 2, -1, -1):
-        sigma[i] = (c[i] - dd[i] * sigma[i + 1]) / b[i]
-    bb = np.empty(n)
-    bb[:-1] = slopes - d * (sigma[1:] + 2 * sigma[:-1])
-    bb[-1] = slopes[-1] + d[-1] * (sigma[-2] + 2 * sigma[-1])
-    cc = 3 * sigma
-    ddd = np.append((sigma[1:] - sigma[:-1]) / d, (sigma[-1] - sigma[-2]) / d[-1])
-
-    def f(q: float) -> float:
-        i = int(np.clip(np.searchsorted(x, q, side="right") - 1, 0, n - 1))
-        h = q - x[i]
-        return float(y[i] + h * (bb[i] + h * (cc[i] + h * ddd[i])))
-
-    return f
 
 
 def rotation(ori) -> np.ndarray:
@@ -227,6 +158,10 @@ def transform_axes(rd: Reader, joint: ET.Element, jtype: str, coords: dict, what
         if len(coords) != 1:
             rd.fail(f"{what}: expected one coordinate, found {len(coords)}")
         return [(next(iter(coords)), np.array(_Z), "linear", (lambda q: q), 1.0)], []
+    if jtype == "UniversalJoint":  # about the joint frame's x, then about its y as the first turned it
+        if len(coords) != 2:
+            rd.fail(f"{what}: expected two coordinates, found {len(coords)}")
+        return [(name, np.array(axis), "linear", (lambda q: q), 1.0) for name, axis in zip(coords, (_X, _Y))], []
     rot, trans = [], []
     st = joint.find("SpatialTransform")
     if st is None:
@@ -252,3 +187,45 @@ def transform_axes(rd: Reader, joint: ET.Element, jtype: str, coords: dict, what
         entry = (name, axis, kind, f, slope)
         (rot if axname.startswith("rotation") else trans).append(entry)
     return rot, trans
+
+
+def joint_pose(rot, trans, values: dict, frames) -> tuple[np.ndarray, np.ndarray]:
+    """The child body's orientation (3 x 3) and origin (m) in the parent body's frame for the
+    joint's coordinate ``values`` (rad or m): OpenSim's SpatialTransform, rotations about their axes
+    in sequence, each axis in the frame the previous ones turned (body-fixed), translations along
+    their axes in the parent's joint frame. ``rot``, ``trans``: ``transform_axes``'s; ``frames``:
+    (parent translation, parent orientation, child translation, child orientation) of the joint."""
+    pt, po, ct, co = frames
+    R = np.eye(3)
+    for name, axis, _, f, _ in rot:
+        R = R @ Rotation.from_rotvec(axis * f(values[name] if name else 0.0)).as_matrix()
+    t = np.zeros(3)
+    for name, axis, _, f, _ in trans:
+        t = t + axis * f(values[name] if name else 0.0)
+    Rp, Rc = rotation(po), rotation(co)
+    return Rp @ R @ Rc.T, np.asarray(pt, dtype=float) + Rp @ (t - R @ Rc.T @ np.asarray(ct, dtype=float))
+
+
+def constraints(rd: Reader, model: ET.Element) -> list[dict]:
+    """The model's enforced constraints: tag, name and, for a CoordinateCouplerConstraint, its
+    independent coordinates, dependent coordinate and function (dependent = scale * f(independent))."""
+    out = []
+    cset = model.find("ConstraintSet/objects")
+    for c in [] if cset is None else list(cset):
+        name = c.get("name", "")
+        what = f"constraint {name} ({c.tag})"
+        if (rd.text(c, "isEnforced", what, default="true").lower() == "false"
+                or rd.text(c, "isDisabled", what, default="false").lower() == "true"):  # OpenSim 4 / 3
+            continue
+        entry = {"tag": c.tag, "name": name, "what": what}
+        if c.tag == "CoordinateCouplerConstraint":
+            holder = c.find("coupled_coordinates_function")
+            fun = list(holder)[0] if holder is not None and len(holder) else None
+            if fun is None:
+                rd.fail(f"{what}: expected a <coupled_coordinates_function>")
+            entry |= {"independent": rd.text(c, "independent_coordinate_names", what).split(),
+                      "dependent": rd.text(c, "dependent_coordinate_name", what),
+                      "function": parse_function(rd, fun, what)[1],
+                      "scale": rd.numbers(c, "scale_factor", what, 1, default="1")[0]}
+        out.append(entry)
+    return out
