@@ -11,7 +11,8 @@ DT = 0.002
 PERIOD = 1.0  # s; 500 steps a cycle
 
 
-def synthetic_walk(stance: float = 0.6, bounce: bool = False, peak_bw: float = 1.1, cycles: int = 6) -> Rollout:
+def synthetic_walk(stance: float = 0.6, bounce: bool = False, peak_bw: float = 1.1, cycles: int = 6,
+                   flicker: bool = False) -> Rollout:
     """Right foot on the ground for the first ``stance`` of every cycle, the left half a cycle later;
     each stance loaded with a double hump reaching ``peak_bw`` body weights."""
     model = skeleton.load_model()
@@ -26,6 +27,8 @@ def synthetic_walk(stance: float = 0.6, bounce: bool = False, peak_bw: float = 1
         grf[on, k] = bw * peak_bw * (np.sin(np.pi * s) ** 0.5) * (1 - 0.25 * np.sin(2 * np.pi * s) ** 2)
         if bounce:  # the foot leaves the ground for 10 ms early in each stance
             grf[on & (ph > 0.05) & (ph < 0.06), k] = 0.0
+        if flicker:  # the loaded foot loses contact for one physics step in mid-stance
+            grf[on & (ph > 0.3) & (np.roll(ph, 1) <= 0.3), k] = 0.0
     qpos = np.zeros((n, model.nq))
     qpos[:, 3] = 1.0
     qpos[:, 0] = 1.3 * t  # walking 1.3 m/s along x
@@ -54,9 +57,18 @@ def test_flight_phase_and_bouncing_foot_are_caught():
         # 2 x (0.5 - 0.4) of the cycle in the air, plus 1 % for each foot's bounce
         assert r["flight_pct"] == pytest.approx(22.0, abs=0.5) and r["double_support_pct"] == 0.0
         assert r["onsets_r"] == 2 and r["onsets_l"] == 2
+        assert r["breaks_r"] == 0 and r["breaks_l"] == 0  # 10 ms in the air: a bounce, not a break
     s = realism.summary(synthetic_walk(stance=0.4, bounce=True, peak_bw=2.5))
     assert not s["human_like"]
     assert not s["checks"]["flight_pct"] and not s["checks"]["onsets_r"] and not s["checks"]["grf_p95_bw"]
+
+
+def test_a_one_step_contact_loss_is_a_break():
+    for r in realism.cycle_measures(synthetic_walk(flicker=True)):
+        assert r["onsets_r"] == 2 and r["onsets_l"] == 2
+        assert r["breaks_r"] == 1 and r["breaks_l"] == 1
+    for r in realism.cycle_measures(synthetic_walk()):
+        assert r["breaks_r"] == 0 and r["breaks_l"] == 0
 
 
 def test_grf_shape_correlates_with_the_measured_curve_only_when_it_looks_like_it():

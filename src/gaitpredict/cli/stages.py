@@ -110,6 +110,7 @@ def _realism_columns(real: dict) -> dict:
     cols = {"flight %": w.get("flight_pct"), "double support %": f"{ds[0]:.1f}-{ds[1]:.1f}",
             "GRF p95 BW": w.get("grf_p95_bw"), "GRF r corr": w.get("grf_corr_r"),
             "onsets r/l": f"{w.get('onsets_r', 0):.0f}/{w.get('onsets_l', 0):.0f}",
+            "of them breaks r/l": f"{w.get('breaks_r', 0):.0f}/{w.get('breaks_l', 0):.0f}",
             "joint RMS deg": w.get("joint_rms_mean_deg")}
     return {k: (round(v, 2) if isinstance(v, float) else v) for k, v in cols.items()}
 

@@ -12,6 +12,9 @@ ground force exceeds ``SimConfig.contact_threshold_n``:
   GRF over the cycle (101 samples, time-normalised) to the measured curve (the right foot's measured
   curve, the left compared half a cycle later);
 - ``onsets_r`` / ``onsets_l``: contact onsets of each foot in the cycle (human: 1; more is a bouncing foot);
+- ``breaks_r`` / ``breaks_l``: of those extra onsets, the ones that end a contact loss of at most
+  ``BREAK_S`` (a loaded foot that loses all contact for one or two physics steps and carries again,
+  too brief for a force plate to record, against a foot that leaves the ground);
 - ``step_time_asym_pct`` / ``step_length_asym_pct``: 100 |right - left| / mean of the step times and
   lengths (a step ends at a heel strike);
 - ``speed_m_s``: pelvis progression over the cycle's duration.
@@ -32,6 +35,8 @@ from gaitpredict import coordinates as C
 from gaitpredict.model import skeleton
 
 SAMPLES = 101
+#: Longest contact loss counted as a break rather than a bounce (s).
+BREAK_S = 0.005
 #: Limits of a human-like walk (worst cycle), as the controller's acceptance test states them.
 LIMITS = {"flight_pct": ("max", 0.5), "double_support_pct": ("range", (15.0, 30.0)), "grf_p95_bw": ("max", 1.6),
           "grf_corr_r": ("min", 0.9), "onsets_r": ("max", 1), "onsets_l": ("max", 1),
@@ -65,6 +70,13 @@ def _onsets(contact: np.ndarray, before: bool) -> int:
     """Rising edges of a boolean contact series whose preceding sample was ``before``."""
     prev = np.concatenate([[before], contact[:-1]])
     return int(np.sum(contact & ~prev))
+
+
+def _breaks(contact: np.ndarray, a: int, b: int, longest: int) -> int:
+    """Onsets in steps [a, b) of a boolean contact series that end a loss of at most ``longest`` steps."""
+    a = max(a, 1)
+    on = np.flatnonzero(contact[a:b] & ~contact[a - 1:b - 1]) + a
+    return sum(int(contact[max(k - longest - 1, 0):k].any()) for k in on)
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float:
@@ -105,6 +117,8 @@ def cycle_measures(rollout, *, threshold_n: float = 20.0, model: mujoco.MjModel 
                "grf_peak_bw": float(g.max()), "grf_p95_bw": float(np.percentile(g, 95))}
         prev = contact[a - 1] if a > 0 else np.array([False, True])
         row["onsets_r"], row["onsets_l"] = _onsets(c[:, 0], bool(prev[0])), _onsets(c[:, 1], bool(prev[1]))
+        longest = max(int(round(BREAK_S / dt)), 1)
+        row["breaks_r"], row["breaks_l"] = (_breaks(contact[:, k], a, b, longest) for k in (0, 1))
         if measured is not None:
             for k, side in enumerate("rl"):
                 sim = _resample(g[:, k])
