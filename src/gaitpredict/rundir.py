@@ -101,7 +101,7 @@ def check_writable(run_dir: str | Path) -> Path:
 
 #: Fields added to the configs after runs were recorded without them, with the value those runs
 #: had: at that value they are left out of the hash, so such a run still resumes.
-ADDED_FIELDS = {"subject": "built-in"}
+ADDED_FIELDS = {"subject": "built-in", "policy_sha256": ""}
 
 
 def _without_added(v):

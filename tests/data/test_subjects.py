@@ -3,6 +3,8 @@ treadmill trial and its GRF made from the built-in C0-1 cycle, on subject1's own
 
 import json
 import os
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -184,6 +186,7 @@ def test_scenario_subject_and_cli(store, capsys, tmp_path):
 def test_train_and_evaluate_policy_take_the_subject(store, monkeypatch, tmp_path, capsys):
     from gaitpredict.policy import ppo
 
+    root = copy_subject(store, tmp_path, monkeypatch)
     seen = {}
 
     class FakeTrainer:
@@ -191,22 +194,243 @@ def test_train_and_evaluate_policy_take_the_subject(store, monkeypatch, tmp_path
             seen["cfg"], seen["run_dir"] = cfg, run_dir
 
         def train(self, resume=False):
-            return None
+            seen["policy"] = random_policy(samples=4096)
+            return seen["policy"]
 
     monkeypatch.setattr(ppo, "Trainer", FakeTrainer)
     assert main(["train", "--subject", "walker", "--init", "shipped", "--run-dir", str(tmp_path / "ft")]) == 0
+    assert f"stored as subject walker's own policy: {root / 'walker' / 'policy.npz'}" in capsys.readouterr().out
+    np.testing.assert_array_equal(subjects_policy("walker").weights[0], seen["policy"].weights[0].astype(np.float32))
     cfg = seen["cfg"]
     assert cfg.env.sim.model.subject == "walker" and cfg.clips == "1-2"  # every cycle of the subject
     assert cfg.init_from == "shipped" and cfg.learning_rate == 1e-4 and cfg.env.variation_share == 0.5
     assert main(["train", "--subject", "walker", "--init", "shipped", "--set", "learning_rate=0.0003",
                  "--run-dir", str(tmp_path / "ft2")]) == 0
     assert seen["cfg"].learning_rate == 3e-4  # --set wins over the fine-tuning defaults
+    capsys.readouterr()
     assert main(["train", "--run-dir", str(tmp_path / "c0")]) == 0
     assert seen["cfg"].env.sim.model.subject == "built-in" and seen["cfg"].clips == "1-8" and seen["cfg"].init_from == ""
-    capsys.readouterr()
+    assert "stored as" not in capsys.readouterr().out  # the built-in subject's policy is the shipped one
     assert main(["evaluate-policy", "shipped", "--subject", "walker", "--cycles", "1", "--json"]) == 0
-    table = json.loads(capsys.readouterr().out)
-    assert [r["cycle"] for r in table["rows"]] == ["C0-1", "C0-2"]
+    out, err = capsys.readouterr()
+    assert [r["cycle"] for r in json.loads(out)["rows"]] == ["C0-1", "C0-2"]
+    assert err == f"note: the shipped policy, not subject walker's own ({root / 'walker' / 'policy.npz'}; policy " \
+        "'subject' uses it)\n"
+
+
+def copy_subject(store, tmp_path, monkeypatch) -> Path:
+    """A subjects directory of its own holding a copy of "walker" (without a policy), made current."""
+    root = tmp_path / "subjects"
+    shutil.copytree(store["root"] / "walker", root / "walker")
+    for f in (subjects.POLICY_FILE, subjects.POLICY_INFO):
+        (root / "walker" / f).unlink(missing_ok=True)
+    monkeypatch.setenv("GAITPREDICT_SUBJECTS", str(root))
+    return root
+
+
+def random_policy(*, seed: int = 0, n_obs: int | None = None, n_act: int | None = None, samples: int = 2048):
+    """A policy as the trainer exports one (``Trainer.export``'s metadata), random weights of the
+    simulator's sizes unless told otherwise."""
+    from gaitpredict.policy.mlp import NumpyPolicy
+    from gaitpredict.predict.evaluate import ACTION_SIZE, OBS_SIZE
+
+    rng = np.random.default_rng(seed)
+    n_obs, n_act = n_obs or OBS_SIZE, n_act or ACTION_SIZE
+    sizes = (n_obs, 16, n_act)
+    weights = tuple(rng.normal(0, 0.1, (a, b)) for a, b in zip(sizes[:-1], sizes[1:]))
+    biases = tuple(rng.normal(0, 0.1, b) for b in sizes[1:])
+    meta = {"trained_on": "1-2", "seed": seed, "samples": samples, "init_from": "shipped", "wall_s": 1.0,
+            "iteration": 1, "hidden": [16], "git": "0123456789abcdef"}
+    return NumpyPolicy(rng.normal(0, 1, n_obs), rng.uniform(0.5, 2.0, n_obs), weights, biases, meta)
+
+
+def subjects_policy(name: str):
+    from gaitpredict.predict.evaluate import load_policy
+
+    return load_policy("subject", name)
+
+
+@pytest.fixture
+def own(store, tmp_path, monkeypatch):
+    """A copy of "walker" with a policy of its own, stored as ``train --subject`` stores it."""
+    root = copy_subject(store, tmp_path, monkeypatch)
+    policy = random_policy(seed=5, samples=8192)
+    path = subjects.store_policy("walker", policy, run_dir=tmp_path / "train-walker")
+    return {"root": root, "policy": policy, "path": path, "run_dir": tmp_path / "train-walker"}
+
+
+def test_the_subject_policy_is_stored_with_its_provenance(own, capsys):
+    path = own["path"]
+    assert path == own["root"] / "walker" / "policy.npz" and subjects.policy_file("walker") == path
+    info = json.loads((path.parent / "policy.json").read_text())
+    meta = own["policy"].meta
+    assert info["run_dir"] == str(own["run_dir"].resolve()) and info["samples"] == meta["samples"]
+    assert info["git"] == meta["git"] and info["init_from"] == meta["init_from"] and info["subject"] == "walker"
+    assert info["sha256"] == subjects.file_sha256(path) and subjects.policy_info("walker")["matches"]
+    back = subjects_policy("walker")
+    for w, v in zip(back.weights, own["policy"].weights):
+        np.testing.assert_array_equal(w, v.astype(np.float32))
+    assert not list(path.parent.glob(".*"))  # no temporary file left beside it
+    assert subjects.policy_file(subjects.BUILT_IN) is None
+    with pytest.raises(GaitError, match="built-in subject's policy is the shipped one"):
+        subjects.store_policy(subjects.BUILT_IN, own["policy"], run_dir=own["run_dir"])
+    assert main(["subject", "show", "walker"]) == 0
+    out = capsys.readouterr().out
+    assert f"policy: own, {path} ({meta['samples']:,} samples from run {own['run_dir'].resolve()}" in out
+    assert main(["subject", "list"]) == 0
+    assert f"own ({meta['samples']:,} samples)" in capsys.readouterr().out
+    # a provenance that no longer describes the file (a store cut off between its two files) is said
+    (path.parent / "policy.json").write_text(json.dumps(info | {"sha256": "0" * 64}))
+    assert main(["subject", "show", "walker"]) == 0
+    assert "does not describe this file" in capsys.readouterr().out
+    path.unlink()
+    assert subjects.policy_info("walker") is None
+    assert main(["subject", "show", "walker"]) == 0
+    assert "policy: none of its own" in capsys.readouterr().out
+
+
+def test_policy_resolution_rules_and_their_notes(own, tmp_path, capsys):
+    from gaitpredict.predict.evaluate import resolve_policy
+
+    path = str(own["path"])
+    used, note = resolve_policy("subject", "walker")
+    assert used == path and note.startswith(f"subject walker's own policy: {path} (8,192 samples from run ")
+    used, note = resolve_policy("shipped", "walker")  # the word keeps its meaning, and says what it passes over
+    assert used == "shipped" and path in note and "policy 'subject' uses it" in note
+    assert resolve_policy(str(tmp_path / "p.npz"), "walker") == (str(tmp_path / "p.npz"), None)  # a path wins
+    assert resolve_policy("subject", subjects.BUILT_IN) == ("shipped", None)
+    assert resolve_policy("shipped", subjects.BUILT_IN) == ("shipped", None)
+    other = tmp_path / "other.npz"
+    random_policy(seed=9).save(other)
+    assert main(["simulate", "--subject", "walker", "--cycles", "1", "--policy", "subject", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["policy"] == path and err == f"note: {resolve_policy('subject', 'walker')[1]}\n"
+    assert main(["simulate", "--subject", "walker", "--cycles", "1", "--policy", str(other), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["policy"] == str(other) and err == ""
+    assert main(["evaluate-policy", "--subject", "walker", "--cycles", "1", "--json"]) == 0  # the default: "subject"
+    out, err = capsys.readouterr()
+    assert json.loads(out)["samples"] == own["policy"].meta["samples"] and "subject walker's own policy" in err
+    own["path"].unlink()
+    used, note = resolve_policy("subject", "walker")
+    assert used == "shipped" and "has no policy of its own" in note
+    assert resolve_policy("shipped", "walker") == ("shipped", None)
+
+
+def test_a_prediction_records_the_policy_file_it_uses(own, tmp_path, capsys):
+    from gaitpredict import config as config_util
+    from gaitpredict.predict import run as R
+    from gaitpredict.predict.evaluate import ScenarioConfig
+    from gaitpredict.rundir import problem_hash
+    from gaitpredict.scenarios import files as S
+    from gaitpredict.scenarios.schema import compile_scenario
+
+    path = str(own["path"])
+    scenario, _ = S.load(S.DEFAULT, ["subject=walker"])
+    assert scenario.policy == "subject"  # the default
+    cfg = compile_scenario(scenario)
+    assert cfg.scenario.policy == path and cfg.scenario.policy_sha256 == subjects.file_sha256(own["path"])
+    shipped = compile_scenario(S.load(S.DEFAULT, ["subject=walker", "policy=shipped"])[0])
+    assert shipped.scenario.policy == "shipped" and shipped.scenario.policy_sha256 == ""
+    assert R.problem_of(cfg) != R.problem_of(shipped)
+    # runs recorded before the digest existed keep their hash
+    before = config_util.to_dict(shipped)
+    del before["scenario"]["policy_sha256"]
+    assert ScenarioConfig().policy_sha256 == "" and problem_hash(before, free=R.RESUMABLE) == R.problem_of(shipped)
+    run = tmp_path / "run"
+    small = ["--set", "search.max_generations=1", "--set", "search.popsize=4", "--set", "cycles=2",
+             "--set", "scored_cycles=2", "--no-robustness", "--no-report", "--executor", "serial"]
+    assert main(["predict", "--subject", "walker", "--run-dir", str(run), *small]) == 0
+    out, err = capsys.readouterr()
+    assert "best objective" in out and f"note: subject walker's own policy: {path}" in err
+    recorded = json.loads((run / "config.json").read_text())["scenario"]
+    assert recorded["policy"] == path and recorded["policy_sha256"] == subjects.file_sha256(own["path"])
+    assert json.loads((run / "run.json").read_text())["problem_sha256"] == R.problem_of(R.load_config(run))
+    # the subject's policy trained again: the run does not resume on another policy
+    subjects.store_policy("walker", random_policy(seed=6), run_dir=tmp_path / "again")
+    assert main(["predict", "--resume", str(run), "--set", "max_generations=2", "--no-robustness", "--no-report",
+                 "--executor", "serial"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{path}: not the policy file this run was started with" in err
+
+
+def _pickle_bomb(marker: Path) -> bytes:
+    import pickle
+
+    class Bomb:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    return pickle.dumps({"obs_mean": Bomb()})
+
+
+@pytest.mark.parametrize("kind", ["corrupt", "truncated", "observations", "actions", "pickle", "object array"])
+def test_a_bad_subject_policy_is_one_line_naming_it(own, tmp_path, capsys, kind):
+    from gaitpredict.predict.evaluate import ACTION_SIZE, OBS_SIZE
+
+    path = own["path"]
+    marker = tmp_path / "unpickled"
+    if kind == "corrupt":
+        path.write_bytes(b"not a zip file at all")
+    elif kind == "truncated":
+        path.write_bytes(path.read_bytes()[:200])
+    elif kind == "observations":
+        random_policy(n_obs=OBS_SIZE - 3).save(path)
+    elif kind == "actions":
+        random_policy(n_act=ACTION_SIZE + 1).save(path)
+    elif kind == "pickle":
+        path.write_bytes(_pickle_bomb(marker))
+    else:
+        arrays = random_policy().arrays() | {"obs_mean": np.array([object()], dtype=object)}
+        with open(path, "wb") as f:
+            np.savez(f, **arrays)
+    for argv in (["simulate", "--subject", "walker", "--cycles", "1", "--policy", "subject"],
+                 ["evaluate-policy", "--subject", "walker", "--cycles", "1"],
+                 ["predict", "--subject", "walker", "--run-dir", str(tmp_path / "run"), "--no-robustness"]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(path) in err and "Traceback" not in err, err
+    assert not marker.exists()  # never unpickled
+    if "pickle" in kind or "object" in kind:
+        assert "pickled (object) data, which is never loaded" in err
+    assert not (tmp_path / "run" / "config.json").exists()
+    assert main(["subject", "show", "walker"]) == 0
+    assert f"policy: unusable: {path}" in capsys.readouterr().out
+
+
+def test_training_stores_the_policy_only_at_the_end_of_its_budget(store, tmp_path, monkeypatch, capsys):
+    """The toy task through ``train --subject``: a run cut off before its budget stores nothing;
+    the ``--resume`` that finishes it stores its policy."""
+    from gaitpredict.policy import ppo
+
+    root = copy_subject(store, tmp_path, monkeypatch)
+    run = tmp_path / "train"
+    save = ppo.Trainer.save_checkpoint
+
+    def cut_off(self, *a, **k):  # killed right after its first checkpoint
+        save(self, *a, **k)
+        if self.steps < self.cfg.total_steps:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(ppo.Trainer, "save_checkpoint", cut_off)
+    toy = ["--set", "task=toy", "--set", "n_workers=1", "--set", "envs_per_worker=8", "--set", "rollout_steps=128",
+           "--set", "minibatch=256", "--set", "hidden=16,16", "--set", "checkpoint_every_s=0"]
+    assert main(["train", "--subject", "walker", "--steps", "2048", "--run-dir", str(run), *toy]) == 130
+    assert (run / "checkpoint.pt").is_file() and subjects.policy_file("walker") is None
+    assert "stored as" not in capsys.readouterr().out
+    monkeypatch.setattr(ppo.Trainer, "save_checkpoint", save)
+    assert main(["train", "--resume", str(run)]) == 0
+    stored = root / "walker" / "policy.npz"
+    assert f"stored as subject walker's own policy: {stored}" in capsys.readouterr().out
+    info = subjects.policy_info("walker")
+    assert info["matches"] and info["samples"] == 2048 and info["run_dir"] == str(run.resolve())
+    assert info["init_from"] == "" and info["trained_on"] == "1-2"
+    from gaitpredict.policy.mlp import NumpyPolicy
+
+    ran, kept = NumpyPolicy.load(run / "policy.npz"), NumpyPolicy.load(stored)
+    for w, v in zip(ran.weights, kept.weights):
+        np.testing.assert_array_equal(w, v)
+    np.testing.assert_array_equal(ran.obs_mean, kept.obs_mean)
 
 
 def test_opensim_tutorial_subject(tmp_path, monkeypatch, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from gaitpredict.errors import GaitError
@@ -68,10 +69,18 @@ def number(lo: float, hi: float, *, low_open: bool = False, high_open: bool = Fa
     return parse
 
 
-def policy_arg(spec: str | None):
-    from gaitpredict.predict.evaluate import load_policy
+def policy_arg(spec: str | None, subject: str = "built-in"):
+    """The policy ``spec`` names for ``subject`` (``predict.evaluate.resolve_policy``: "subject",
+    "shipped" or a .npz; its note on stderr) and what it resolved to; (None, "none") for open loop."""
+    from gaitpredict.predict.evaluate import load_policy, resolve_policy
 
-    return None if spec in (None, "none") else load_policy(spec)
+    if spec in (None, "none"):
+        return None, "none"
+    resolved, note = resolve_policy(spec, subject)
+    policy = load_policy(resolved)  # a bad file is the one line, without the note
+    if note:
+        print(f"note: {note}", file=sys.stderr)
+    return policy, resolved
 
 
 def library_cycle(k: int, subject: str = "built-in"):

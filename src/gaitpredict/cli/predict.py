@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +28,7 @@ def cmd_predict(args) -> int:
     from gaitpredict import config as config_util
     from gaitpredict.predict import run as R
     from gaitpredict.predict import seeds as SD
+    from gaitpredict.predict.evaluate import load_policy, load_reference, resolve_policy
     from gaitpredict.rundir import check_writable, read_json, write_json
     from gaitpredict.scenarios import files as S
     from gaitpredict.scenarios.schema import compile_scenario
@@ -57,6 +59,9 @@ def cmd_predict(args) -> int:
         edits += [f"subject={args.subject}"] if args.subject is not None else []
         scenario, text = S.load(args.scenario or S.DEFAULT, edits)
         cfg = compile_scenario(scenario)
+        note = resolve_policy(scenario.policy, scenario.subject)[1]
+        if note:
+            print(f"note: {note}", file=sys.stderr)
         scenario_files = {"scenario.toml": text, "scenario_resolved.toml": S.dump(scenario)}
         run_dir = Path(args.run_dir or time.strftime(f"runs/{scenario.name}-%Y%m%d-%H%M%S"))
         if any((run_dir / f).exists() for f in ("state.npz", "state.pkl", "config.json", SD.SEEDS_FILE)):
@@ -72,11 +77,9 @@ def cmd_predict(args) -> int:
     args.executor = args.executor or cfg.executor
     args.workers = cfg.workers if args.workers is None else args.workers
     args.address = cfg.ray_address if args.address is None else args.address
-    from gaitpredict.predict.evaluate import load_policy, load_reference
-
-    # bad references and policies fail here, before any work
+    # bad references and policies (or a policy file changed since the run began) fail here, before any work
     load_reference(cfg.scenario.reference, cfg.scenario.sim.model.subject)
-    load_policy(cfg.scenario.policy)
+    load_policy(cfg.scenario.policy, cfg.scenario.sim.model.subject, sha256=cfg.scenario.policy_sha256)
     print(f"scenario {cfg.scenario.name}: {cfg.scenario.title}")
     ex = executor(args)
     try:

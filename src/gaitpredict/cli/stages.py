@@ -18,11 +18,11 @@ def cmd_simulate(args) -> int:
 
     cfg = config_util.override(SimConfig(), [f"model.subject={args.subject}"] + args.set)
     curves = library_cycle(args.cycle, cfg.model.subject)
-    policy = policy_arg(args.policy)
+    policy, used = policy_arg(args.policy, cfg.model.subject)
     sim = Simulator(cfg)
     r = sim.run(curves, start_phase=args.phase, cycles=args.cycles, policy=policy)
     realism = R.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model, subject=cfg.model.subject)
-    summary = {"subject": cfg.model.subject, "cycle": curves.name, "policy": args.policy or "none"} | r.summary() | {
+    summary = {"subject": cfg.model.subject, "cycle": curves.name, "policy": used} | r.summary() | {
         "human_like": realism["human_like"], "realism_worst": realism.get("worst", {})}
     if args.out:
         from gaitpredict.data.writers import write_opensim
@@ -46,6 +46,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_train(args) -> int:
     from gaitpredict import config as config_util
+    from gaitpredict.data.subjects import BUILT_IN, store_policy
     from gaitpredict.policy.ppo import RESUMABLE, PPOConfig, Trainer, problem_hash
 
     steps = [] if args.steps is None else [f"total_steps={args.steps}"]
@@ -84,8 +85,16 @@ def cmd_train(args) -> int:
         if (run_dir / "checkpoint.pt").exists() or (run_dir / "run.json").exists():
             raise GaitError(f"{run_dir}: already holds a run; use --resume {run_dir} or another --run-dir")
     print(f"run directory: {run_dir}")
-    Trainer(cfg, run_dir).train(resume=bool(args.resume))
+    policy = Trainer(cfg, run_dir).train(resume=bool(args.resume))  # returns only at the end of its budget
     print(f"policy: {run_dir / 'policy.npz'}")
+    subject = cfg.env.sim.model.subject
+    if subject != BUILT_IN:
+        try:
+            stored = store_policy(subject, policy, run_dir=run_dir)
+        except GaitError as exc:
+            raise GaitError(f"{exc}; the trained policy is kept in {run_dir / 'policy.npz'}") from None
+        print(f"stored as subject {subject}'s own policy: {stored} (policy 'subject': the default of evaluate-policy "
+              "and predict)")
     return 0
 
 
@@ -122,7 +131,7 @@ def cmd_evaluate_policy(args) -> int:
     tables = {}
     cfg = config_util.override(SimConfig(), [f"model.subject={args.subject}"])
     for spec in args.policy:
-        policy = policy_arg(spec)
+        policy, _ = policy_arg(spec, cfg.model.subject)
         tables[spec] = evaluate_policy(policy, cycles=args.cycles, knee_brace_deg=args.brace, cfg=cfg)
         tables[spec]["samples"] = policy.meta.get("samples") if policy is not None else 0
     if args.json:
@@ -150,7 +159,8 @@ def add_commands(sub) -> None:
     s.add_argument("--cycle", type=int, default=1, help="1-based C0 cycle (1..11)")
     s.add_argument("--cycles", type=count(1), default=15)
     s.add_argument("--phase", type=number(0.0, 1.0, high_open=True), default=0.0, help="start phase in [0, 1)")
-    s.add_argument("--policy", default=None, help="'shipped' or a policy .npz (default: open loop)")
+    s.add_argument("--policy", default=None, help="'subject' (the subject's own policy, stored by train --subject, "
+                   "else the shipped one), 'shipped' or a policy .npz (default: open loop)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--video", default=None, help="render an mp4 offscreen")
     s.add_argument("--out", default=None, metavar="DIR",
@@ -173,7 +183,9 @@ def add_commands(sub) -> None:
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("evaluate-policy", help="walk test of policies on all 11 C0 cycles")
-    e.add_argument("policy", nargs="+", help="'shipped' or a policy .npz; several: their success matrix")
+    e.add_argument("policy", nargs="*", default=["subject"],
+                   help="'subject' (default: the subject's own policy, stored by train --subject, else the shipped "
+                   "one), 'shipped' or a policy .npz; several: their success matrix")
     e.add_argument("--cycles", type=count(1), default=15)
     e.add_argument("--brace", type=number(0.0, 120.0, low_open=True, high_open=True), default=None, metavar="DEG",
                    help="brace the right knee at DEG flexion and clip each reference's knee there")

@@ -28,11 +28,15 @@ def cmd_subject_list(args) -> int:
 
     built_in = subjects.figures(subjects.BUILT_IN)["total_mass_kg"]
     rows = [{"name": subjects.BUILT_IN, "model": "subject1 (Falisse et al. 2019)", "mass_kg": f"{built_in:.2f}",
-             "cycles": len(subjects.library(subjects.BUILT_IN)), "where": "built in"}]
+             "cycles": len(subjects.library(subjects.BUILT_IN)), "policy": "shipped", "where": "built in"}]
     for name in subjects.names():
         rec = subjects.info(name)
+        own = subjects.policy_info(name)
+        policy = "shipped" if own is None else "own"
+        if own is not None and own["matches"] and isinstance(own.get("samples"), int):
+            policy = f"own ({own['samples']:,} samples)"
         rows.append({"name": name, "model": rec.get("model", "?"), "mass_kg": f"{rec.get('total_mass_kg', 0):.2f}",
-                     "cycles": len(rec.get("cycles", [])), "where": str(subjects.subject_dir(name))})
+                     "cycles": len(rec.get("cycles", [])), "policy": policy, "where": str(subjects.subject_dir(name))})
     print_table(rows)
     return 0
 
@@ -46,6 +50,7 @@ def cmd_subject_show(args) -> int:
               f"added {rec.get('created', '?')}")
         for f in rec.get("files", []):
             print(f"  {f['role']:6s} {f['path']}  sha256 {f['sha256'][:16]}...")
+        print(f"policy: {_policy_line(args.name)}")
     rows = []
     for c in rec["cycles"]:
         row = {"cycle": c["name"], "stride_time_s": f"{c['stride_time_s']:.3f}", "stride_m": f"{c['stride_length_m']:.3f}"}
@@ -67,6 +72,22 @@ def cmd_subject_show(args) -> int:
         cycles = [_as_cycle(cs, phase) for cs in lib]
         print(f"plot: {plot_cycles(cycles, args.plot, title=f'{args.name}: {len(cycles)} fitted gait cycles')}")
     return 0
+
+
+def _policy_line(name: str) -> str:
+    """The subject's own policy and where it came from, or that it has none (``subject show``)."""
+    from gaitpredict.data import subjects
+    from gaitpredict.errors import GaitError
+    from gaitpredict.predict.evaluate import load_policy
+
+    own = subjects.policy_info(name)
+    if own is None:
+        return f"none of its own (gaitpredict train --subject {name} stores one): the shipped policy"
+    try:
+        load_policy(own["file"])
+    except GaitError as exc:
+        return f"unusable: {exc}"
+    return f"own, {subjects.describe_policy(own)}"
 
 
 def _as_cycle(curves, phase):
@@ -104,7 +125,7 @@ def add_commands(sub) -> None:
                    help="CMA-ES evaluations per curve (default: the fit's 1500)")
     a.set_defaults(func=cmd_subject_add)
     sp.add_parser("list", help="the built-in subject and those in the data cache").set_defaults(func=cmd_subject_list)
-    sh = sp.add_parser("show", help="a subject's provenance, cycles, fit errors and notes")
+    sh = sp.add_parser("show", help="a subject's provenance, its own policy, cycles, fit errors and notes")
     sh.add_argument("name")
     sh.add_argument("--plot", default=None, metavar="PNG", help="write a PNG of its fitted cycles per coordinate (deg)")
     sh.set_defaults(func=cmd_subject_show)

@@ -9,15 +9,19 @@
                           model.xml           the MuJoCo skeleton written from them
                           library/C0-k.npz    the fitted cycles (CurveSet), k = 1..n
                           library/grf_vertical_bw.npz   measured right-foot vertical GRF per cycle (BW)
+                          policy.npz          the subject's own policy (``train --subject``), when trained
+                          policy.json         its provenance: the run, samples, git hash, start, sha256
 
 Every place that used the built-in skeleton or library asks here (``figures``, ``library``,
-``measured_grf_bw``): ``ModelConfig.subject`` carries the name through every config.
+``measured_grf_bw``, ``policy_file``): ``ModelConfig.subject`` carries the name through every config.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +34,8 @@ BUILT_IN = "built-in"
 BUILT_IN_FIGURES = Path(__file__).parents[1] / "model" / "subject1.json"
 #: A subject's name names its directory: a letter or digit, then letters, digits, "_" and "-".
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+#: The subject's own policy (``store_policy``) and its provenance, in its directory.
+POLICY_FILE, POLICY_INFO = "policy.npz", "policy.json"
 NAME_EXPECTED = "built-in or a name of letters, digits, '_' and '-' (at most 64, starting with a letter or digit)"
 
 
@@ -167,3 +173,65 @@ def resolve_reference(ref: str, name: str = BUILT_IN):
             return c
     who = "" if name == BUILT_IN else f" of subject {name}"
     raise GaitError(f"reference {ref!r}: not a library cycle{who} ({lib[0].name}..{lib[-1].name}) nor a CurveSet .npz")
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def policy_file(name: str = BUILT_IN, *, root: Path | None = None) -> Path | None:
+    """The subject's own policy (``policy.npz`` in its directory), None when it has none (the
+    built-in subject's is the shipped one)."""
+    if check_name(name) == BUILT_IN:
+        return None
+    path = _existing(name, root) / POLICY_FILE
+    return path if path.is_file() else None
+
+
+def policy_info(name: str = BUILT_IN, *, root: Path | None = None) -> dict | None:
+    """The subject's own policy: its provenance (``policy.json``) with ``file`` (the .npz) and
+    ``matches`` (whether the provenance's sha256 is the file's: false when the store was cut off
+    between its two files, or either was replaced by hand); None when it has none."""
+    path = policy_file(name, root=root)
+    if path is None:
+        return None
+    try:  # the policy is usable without its provenance
+        rec = _json(path.with_name(POLICY_INFO))
+    except GaitError:
+        rec = {}
+    try:
+        matches = rec.get("sha256") == file_sha256(path)
+    except OSError as exc:
+        raise GaitError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return rec | {"file": str(path), "matches": matches}
+
+
+def store_policy(name: str, policy, *, run_dir: str | Path, root: Path | None = None) -> Path:
+    """Keep ``policy`` (a ``NumpyPolicy``: a training run's at the end of its budget) as subject
+    ``name``'s own: ``policy.npz`` in its directory, then ``policy.json`` beside it (the run
+    directory, samples, seed, git hash, what it started from, the file's sha256), each written
+    atomically; the previous policy, if any, is replaced. Returns the .npz's path."""
+    from gaitpredict.rundir import write_json
+
+    if check_name(name) == BUILT_IN:
+        raise GaitError("the built-in subject's policy is the shipped one (python -m gaitpredict.policy.ship RUN)")
+    d = _existing(name, root)
+    path = d / POLICY_FILE
+    policy.save(path)
+    meta = policy.meta
+    record = {"subject": name, "run_dir": str(Path(run_dir).resolve()), "samples": meta.get("samples"),
+              "trained_on": meta.get("trained_on"), "seed": meta.get("seed"), "init_from": meta.get("init_from"),
+              "wall_s": meta.get("wall_s"), "git": meta.get("git"), "stored": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+              "sha256": file_sha256(path)}
+    write_json(d / POLICY_INFO, record)
+    return path
+
+
+def describe_policy(info: dict) -> str:
+    """One line of a stored policy's provenance (``policy_info``)."""
+    if not info.get("matches"):
+        return f"{info['file']} (its provenance, {POLICY_INFO}, does not describe this file)"
+    samples = info.get("samples")
+    n = f"{samples:,}" if isinstance(samples, int) else "?"
+    return (f"{info['file']} ({n} samples from run {info.get('run_dir', '?')}, started from "
+            f"{info.get('init_from') or 'scratch'}, git {str(info.get('git', '?'))[:10]})")

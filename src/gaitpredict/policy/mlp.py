@@ -93,6 +93,9 @@ class NumpyPolicy:
                          tuple(z[f"b{i}"].astype(np.float32) for i in range(n)))
                 meta = json.loads(str(z["__meta__"]))
         except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+            if "pickle" in str(exc):  # numpy's message suggests loading it unsafely: never
+                raise GaitError(f"{path}: not a policy .npz: it holds pickled (object) data, which is never "
+                                "loaded") from None
             raise GaitError(f"{path}: cannot read policy .npz ({exc})") from None
         if not isinstance(meta, dict):
             raise GaitError(f"{path}: policy metadata is not a JSON object")

@@ -43,8 +43,11 @@ class ScenarioConfig:
     objective: O.ObjectiveConfig = field(default_factory=O.ObjectiveConfig)
     #: A built-in library cycle ("C0-1" .. "C0-11") or a CurveSet .npz path.
     reference: str = "C0-1"
-    #: "shipped" or a policy .npz path.
+    #: "shipped" or a policy .npz path (``compile_scenario`` resolves a scenario's "subject" into one).
     policy: str = "shipped"
+    #: The sha256 of the policy file when ``policy`` names one ("" for "shipped"): a run resumed
+    #: after the file changed (a subject's policy trained again) is refused, not switched.
+    policy_sha256: str = ""
     space: ModificationSpace = field(default_factory=stiff_knee)
     #: "within_stops": the reference with each stopped or locked coordinate of the space clipped
     #: into its stops (a reference the constrained joint can follow); "reference": unchanged.
@@ -63,8 +66,54 @@ def load_reference(ref: str, subject: str = "built-in") -> CurveSet:
 OBS_SIZE, ACTION_SIZE = layout.OBS_SIZE, layout.NJ
 
 
-def load_policy(spec: str) -> NumpyPolicy:
-    """"shipped" or a policy .npz, checked to fit the simulator (a one-line GaitError if not)."""
+#: The policy value meaning the subject's own policy (``train --subject`` stores it) when it has
+#: one, else the shipped one; "shipped" is always the shipped (general) policy.
+SUBJECT_POLICY = "subject"
+
+
+def resolve_policy(spec: str, subject: str = "built-in") -> tuple[str, str | None]:
+    """What ``spec`` names for ``subject``: "shipped" or a policy .npz path, and a one-line note
+    saying which policy that is where the subject makes a difference (None otherwise). "subject"
+    is the subject's own policy if it has one, else the shipped one; "shipped" is the shipped one
+    (noted when the subject has its own); a path is itself."""
+    from gaitpredict.data.subjects import BUILT_IN, describe_policy, policy_info
+
+    if spec not in (SUBJECT_POLICY, "shipped") or subject == BUILT_IN:
+        return ("shipped" if spec == SUBJECT_POLICY else spec), None
+    info = policy_info(subject)
+    if info is None:
+        if spec == "shipped":
+            return "shipped", None
+        return "shipped", (f"subject {subject} has no policy of its own (gaitpredict train --subject {subject} "
+                           "stores one): the shipped policy")
+    if spec == "shipped":
+        return "shipped", f"the shipped policy, not subject {subject}'s own ({info['file']}; policy 'subject' uses it)"
+    return info["file"], f"subject {subject}'s own policy: {describe_policy(info)}"
+
+
+def policy_digest(spec: str) -> str:
+    """The sha256 of the policy file ``spec`` names ("" for "shipped" or a file that cannot be read:
+    loading it says why)."""
+    from gaitpredict.data.subjects import file_sha256
+
+    if spec in ("shipped", SUBJECT_POLICY):
+        return ""
+    try:
+        return file_sha256(Path(spec))
+    except OSError:
+        return ""
+
+
+def load_policy(spec: str, subject: str = "built-in", *, sha256: str = "") -> NumpyPolicy:
+    """"shipped", "subject" (``resolve_policy``) or a policy .npz, checked to fit the simulator (a
+    one-line GaitError if not); ``sha256``: the file's digest a run recorded (a changed file is refused)."""
+    if spec == SUBJECT_POLICY:
+        spec = resolve_policy(spec, subject)[0]
+    if sha256 and spec != "shipped":
+        found = policy_digest(spec)
+        if found and found != sha256:
+            raise GaitError(f"{spec}: not the policy file this run was started with (sha256 {found[:12]}..., "
+                            f"recorded {sha256[:12]}...); start a new run, or put the file back")
     policy = shipped_policy() if spec == "shipped" else NumpyPolicy.load(spec)
     n_in, n_out = policy.obs_mean.shape[0], policy.biases[-1].shape[0]
     if (n_in, n_out) != (OBS_SIZE, ACTION_SIZE):
@@ -114,7 +163,7 @@ class Context:
         self.cfg = cfg
         self.sim = Simulator(cfg.sim)
         self.reference = held_reference(cfg)
-        self.policy = load_policy(cfg.policy)
+        self.policy = load_policy(cfg.policy, cfg.sim.model.subject, sha256=cfg.policy_sha256)
         self.space = cfg.space
         #: The person's own reference cycle (before any device clips it): what ``preserve`` compares with.
         self.reference_cycle = reference_cycle(load_reference(cfg.reference, cfg.sim.model.subject))

@@ -76,7 +76,8 @@ def load(spec: str, assignments: list[str] = ()) -> tuple[Scenario, str]:
         compile_scenario(scenario)
     except GaitError as exc:  # a bad field, or a subject that is not there
         raise GaitError(f"{path}: {exc}") from None
-    for key, check in (("reference", lambda ref: load_reference(ref, scenario.subject)), ("policy", load_policy)):
+    for key, check in (("reference", lambda ref: load_reference(ref, scenario.subject)),
+                       ("policy", lambda policy: load_policy(policy, scenario.subject))):
         try:
             check(getattr(scenario, key))
         except GaitError as exc:

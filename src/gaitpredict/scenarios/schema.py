@@ -22,7 +22,7 @@ from gaitpredict.curves.modification import CoordinateBounds, ModificationSpace
 from gaitpredict.errors import ConfigError
 from gaitpredict.model import skeleton
 from gaitpredict.predict import objective as O
-from gaitpredict.predict.evaluate import ScenarioConfig
+from gaitpredict.predict.evaluate import ScenarioConfig, policy_digest, resolve_policy
 from gaitpredict.predict.run import PredictConfig
 from gaitpredict.sim.condition import ConditionConfig
 from gaitpredict.sim.config import SimConfig
@@ -219,8 +219,9 @@ class Scenario:
     #: Whose body is simulated and whose cycles ``reference`` names: "built-in" (the C0 subject of
     #: Falisse et al. 2019) or a subject added with ``gaitpredict subject add``.
     subject: str = "built-in"
-    #: "shipped" or a policy .npz.
-    policy: str = "shipped"
+    #: "subject": the subject's own policy (``gaitpredict train --subject`` stores it) if it has one,
+    #: else the shipped one; "shipped": always the shipped policy; or a policy .npz.
+    policy: str = "subject"
     #: Gait cycles to walk, and how many of the last of them the constraints and realism score (all
     #: of them when the walk is shorter).
     cycles: int = 15
@@ -290,7 +291,8 @@ def compile_scenario(scenario: Scenario) -> PredictConfig:
     space = ModificationSpace(tuple(CoordinateBounds(c.name, float(c.low), float(c.high)) for c in s.coordinates),
                               phase_shift=s.phase_shift, max_phase_shift=s.max_phase_shift)
     sim = SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition)
+    policy = resolve_policy(scenario.policy, scenario.subject)[0]  # the file the run records, and its digest
     scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=sim,
-                          objective=objective_config(scenario), reference=scenario.reference, policy=scenario.policy,
-                          space=space, start=s.start, start_phase=scenario.start_phase)
+                          objective=objective_config(scenario), reference=scenario.reference, policy=policy,
+                          policy_sha256=policy_digest(policy), space=space, start=s.start, start_phase=scenario.start_phase)
     return PredictConfig(scenario=scen, **{k: getattr(s, k) for k in SEARCH_FIELDS})  # Search checked them

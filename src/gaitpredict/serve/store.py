@@ -90,7 +90,7 @@ class Store:
 
     def save_upload(self, name: str, data: bytes) -> str:
         """Check an uploaded scenario file with the strict reader and keep it; returns its scenario id."""
-        from gaitpredict.predict.evaluate import load_policy, load_reference
+        from gaitpredict.predict.evaluate import SUBJECT_POLICY, load_policy, load_reference
         from gaitpredict.scenarios import files as S
         from gaitpredict.scenarios.schema import compile_scenario
 
@@ -103,12 +103,14 @@ class Store:
             raise GaitError(f"{name}: not UTF-8 text") from None
         scenario = S.parse(text, name)
         # An uploaded file may not point the server at files on its disk.
-        if scenario.reference.endswith(".npz") or "/" in scenario.reference or scenario.policy != "shipped":
-            raise GaitError(f"{name}: an uploaded scenario uses a library cycle (C0-1..C0-11) and the shipped policy")
+        if (scenario.reference.endswith(".npz") or "/" in scenario.reference
+                or scenario.policy not in ("shipped", SUBJECT_POLICY)):
+            raise GaitError(f"{name}: an uploaded scenario uses a library cycle (C0-1..C0-11) and the shipped policy "
+                            "or the subject's own (policy 'shipped' or 'subject')")
         try:
             compile_scenario(scenario)
             load_reference(scenario.reference)
-            load_policy(scenario.policy)
+            load_policy(scenario.policy, scenario.subject)
         except GaitError as exc:
             raise GaitError(f"{name}: {exc}") from None
         write_text(path, text)
