@@ -419,8 +419,11 @@ def test_training_stores_the_policy_only_at_the_end_of_its_budget(store, tmp_pat
     assert (run / "checkpoint.pt").is_file() and subjects.policy_file("walker") is None
     assert "stored as" not in capsys.readouterr().out
     monkeypatch.setattr(ppo.Trainer, "save_checkpoint", save)
-    assert main(["train", "--resume", str(run)]) == 0
     stored = root / "walker" / "policy.npz"
+    assert main(["train", "--resume", str(run), "--steps", "1024"]) == 0  # stopped early on purpose: its budget now
+    assert f"stored as subject walker's own policy: {stored}" in capsys.readouterr().out
+    assert subjects.policy_info("walker")["samples"] == 1024
+    assert main(["train", "--resume", str(run), "--steps", "2048"]) == 0
     assert f"stored as subject walker's own policy: {stored}" in capsys.readouterr().out
     info = subjects.policy_info("walker")
     assert info["matches"] and info["samples"] == 2048 and info["run_dir"] == str(run.resolve())
