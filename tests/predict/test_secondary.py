@@ -161,3 +161,32 @@ def test_the_first_feasible_candidate_of_a_ranked_search_is_the_plain_search_s_a
     p = plain.finish(plain.search(SerialExecutor(), progress=False))
     assert r["first_feasible"]["generation"] == p["generations"] == p["first_feasible"]["generation"]
     assert r["first_feasible"]["vector"] == p["vector"] == p["first_feasible"]["vector"]
+
+
+@pytest.mark.parametrize("listing", ['[1, 2]', '{"seeds": [1, 2]}', '{"seeds": [], "dirs": []}',
+                                     '{"seeds": ["../x"], "dirs": ["seed-../x"]}', '{"seeds": [true], "dirs": ["seed-True"]}',
+                                     '{"seeds": [1, 2], "dirs": ["seed-1", "../../elsewhere"]}'])
+def test_a_bad_seeds_listing_is_one_line(tmp_path, capsys, listing):
+    from gaitpredict.cli import main
+
+    (tmp_path / "seeds.json").write_text(listing)
+    assert main(["predict", "--resume", str(tmp_path), "--no-robustness", "--no-report"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(tmp_path / "seeds.json") in err
+
+
+def test_a_seed_s_prediction_without_its_keys_is_one_line(tmp_path):
+    from gaitpredict.errors import GaitError
+    from gaitpredict.predict.seeds import _prediction
+
+    for text in ("{}", "[1]", '{"objective": 0.0}'):
+        (tmp_path / "prediction.json").write_text(text)
+        with pytest.raises(GaitError, match="prediction.json: not a finished search's prediction"):
+            _prediction(tmp_path / "prediction.json")
+
+
+def test_seeds_out_of_range_are_refused_before_any_work(tmp_path, capsys):
+    from gaitpredict.cli import main
+
+    assert main(["predict", "--seeds", str(10**12), "--run-dir", str(tmp_path / "r")]) == 2
+    assert "expected an integer in 2..1000" in capsys.readouterr().err and not (tmp_path / "r").exists()

@@ -40,8 +40,8 @@ def load_cycles(name: str, *, model: str | None = None):
     return cycles
 
 
-def count(lo: int):
-    """An argparse type: an integer at least ``lo``."""
+def count(lo: int, hi: int | None = None):
+    """An argparse type: an integer at least ``lo`` (and at most ``hi``)."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -49,6 +49,8 @@ def count(lo: int):
             raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}") from None
         if value < lo:
             raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, found {value}")
+        if hi is not None and value > hi:
+            raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, found {value}")
         return value
     return parse
 

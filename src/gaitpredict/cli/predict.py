@@ -9,6 +9,9 @@ from pathlib import Path
 from gaitpredict.cli.common import add_executor_args, count, executor, load_cycles, number, print_table
 from gaitpredict.errors import GaitError
 
+#: Most searches one ``predict --seeds N`` runs (each takes minutes; the seeds are listed up front).
+MAX_SEEDS = 1000
+
 
 def _resume_key(item: str) -> str:
     return item.split("=", 1)[0].strip().removeprefix("search.")
@@ -27,7 +30,7 @@ def cmd_predict(args) -> int:
     from gaitpredict import config as config_util
     from gaitpredict.predict import run as R
     from gaitpredict.predict import seeds as SD
-    from gaitpredict.rundir import check_writable, read_json, write_json
+    from gaitpredict.rundir import check_writable, write_json
     from gaitpredict.scenarios import files as S
     from gaitpredict.scenarios.schema import compile_scenario
 
@@ -39,7 +42,7 @@ def cmd_predict(args) -> int:
                             "--seeds start a new run")
         edits = _resume_edits(args, R.RESUMABLE)
         if (run_dir / SD.SEEDS_FILE).is_file():  # a multi-seed run: every seed's search
-            listing = read_json(run_dir / SD.SEEDS_FILE)
+            listing = SD.read_listing(run_dir)
             dirs = SD.seed_dirs(run_dir, listing["seeds"])
             started = [d for d in dirs if (d / "config.json").is_file()]
             if not started:
@@ -224,7 +227,7 @@ def add_commands(sub) -> None:
     p.add_argument("--scenario", default=None, metavar="NAME|FILE.toml",
                    help="a built-in scenario (gaitpredict scenarios list) or a scenario file; default knee_brace")
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
-    p.add_argument("--seeds", type=count(2), default=None, metavar="N",
+    p.add_argument("--seeds", type=count(2, MAX_SEEDS), default=None, metavar="N",
                    help="N independent searches (seeds s..s+N-1, each in RUN/seed-K) and their consensus")
     p.add_argument("--subject", default=None, metavar="NAME", help="whose body and cycles (default: the scenario's "
                    "subject key, built-in unless it says otherwise); the scenario's reference names a cycle of it")

@@ -26,6 +26,8 @@ from gaitpredict.sim.rollout import Rollout
 
 #: Where a multi-seed run lists its seeds and their directories.
 SEEDS_FILE = "seeds.json"
+#: What a seed's ``prediction.json`` must hold for the consensus.
+PREDICTION_KEYS = ("objective", "fitness", "constraints_met", "generations", "search_wall_s")
 #: A seed's spread counts as small at most this share of the predicted change, or this many deg.
 SPREAD_SHARE, SPREAD_DEG = 0.25, 1.5
 #: Smallest change every seed must show for an agreed compensation (deg; cm for translations).
@@ -34,6 +36,30 @@ AGREED_MIN = 1.0
 
 def seed_dirs(run_dir: Path, seeds: list[int]) -> list[Path]:
     return [Path(run_dir) / f"seed-{s}" for s in seeds]
+
+
+def read_listing(run_dir: Path) -> dict:
+    """A multi-seed run's ``seeds.json``: its seeds (integers at least 0) and their directories
+    (``seed-K``, inside the run); anything else is a one-line error naming the file."""
+    path = Path(run_dir) / SEEDS_FILE
+    listing = read_json(path)
+    seeds = listing.get("seeds") if isinstance(listing, dict) else None
+    if (not isinstance(seeds, list) or not seeds
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)):
+        raise GaitError(f"{path}: expected {{\"seeds\": [integers >= 0], \"dirs\": [\"seed-K\", ...]}} "
+                        "(written by predict --seeds)")
+    if listing.get("dirs") != [d.name for d in seed_dirs(run_dir, seeds)]:
+        raise GaitError(f"{path}: 'dirs' expected {[d.name for d in seed_dirs(run_dir, seeds)]} for its seeds, "
+                        f"found {str(listing.get('dirs'))[:80]}")
+    return listing
+
+
+def _prediction(path: Path) -> dict:
+    pred = E.load_json(path)
+    missing = [k for k in PREDICTION_KEYS if k not in pred] if isinstance(pred, dict) else list(PREDICTION_KEYS)
+    if missing:
+        raise GaitError(f"{path}: not a finished search's prediction (missing {', '.join(missing)})")
+    return pred
 
 
 def mean_scored_cycle(rollout: Rollout, scored: int) -> np.ndarray | None:
@@ -54,13 +80,13 @@ def consensus(run_dir: Path, *, choice: str = "best") -> dict:
     criterion predicts; re-simulated here); written to ``consensus.json`` (or
     ``consensus_first_feasible.json``)."""
     run_dir = Path(run_dir)
-    listing = read_json(run_dir / SEEDS_FILE)
+    listing = read_listing(run_dir)
     seeds, dirs = listing["seeds"], [run_dir / d for d in listing["dirs"]]
     cfg, ctx = None, None
     per_seed, cycles = [], []
     for seed, d in zip(seeds, dirs):
         cfg = load_config(d)
-        pred = E.load_json(d / "prediction.json")
+        pred = _prediction(d / "prediction.json")
         if choice == "best":
             rollout = Rollout.load(d / "best_rollout.npz")
         else:
