@@ -12,6 +12,13 @@ def test_simulate_json(capsys):
     assert out["cycle"] == "C0-2" and out["failure"] in ("fall", "leg_collision")
 
 
+def test_simulate_out_that_is_a_file_is_refused_before_simulating(tmp_path, capsys):
+    (tmp_path / "taken").write_text("keep me")
+    assert main(["simulate", "--cycles", "1", "--out", str(tmp_path / "taken")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is not a directory" in err and (tmp_path / "taken").read_text() == "keep me"
+
+
 def test_simulate_out_writes_opensim_files_and_realism(tmp_path, capsys):
     assert main(["simulate", "--policy", "shipped", "--cycles", "4", "--out", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

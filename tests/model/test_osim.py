@@ -231,6 +231,29 @@ def test_malformed_xml_and_cli(tmp_path, capsys):
     assert "85.00 kg" in out and (tmp_path / "o" / "model.xml").is_file() and (tmp_path / "o" / "figures.json").is_file()
 
 
+def test_a_model_mujoco_refuses_is_one_line_and_out_must_be_a_folder(tmp_path, capsys):
+    massless = write_osim(tmp_path / "massless.osim", mass=0.0)  # MuJoCo: moving bodies need mass
+    assert main(["model", "build", str(massless), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "does not compile" in err and str(massless) in err and not (tmp_path / "o").exists()
+    (tmp_path / "taken").write_text("keep me")
+    assert main(["model", "build", str(write_osim(tmp_path / "ok.osim")), "--out", str(tmp_path / "taken")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is not a directory" in err and (tmp_path / "taken").read_text() == "keep me"
+
+
+def test_a_long_comment_parses_in_linear_time(tmp_path):
+    import time
+
+    text = write_osim(tmp_path / "ok.osim").read_text()
+    at = text.index("<BodySet")
+    p = tmp_path / "long.osim"
+    p.write_text(text[:at] + "<!--" + "x" * (16 * 2**20) + "-->" + text[at:])  # 16 MB in one token
+    t0 = time.process_time()
+    osim_xml.xml_root(p, "an OpenSim model (.osim)")
+    assert time.process_time() - t0 < 5.0  # chunked, expat 2.5 took about 30 s
+
+
 def test_fmm_spline_matches_a_cubic():
     # Forsythe-Malcolm-Moler end conditions reproduce a cubic exactly
     x = np.array([-2.0, -1.2, -0.5, 0.1, 0.9, 2.0])

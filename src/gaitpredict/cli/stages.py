@@ -19,6 +19,12 @@ def cmd_simulate(args) -> int:
     cfg = config_util.override(SimConfig(), [f"model.subject={args.subject}"] + args.set)
     curves = library_cycle(args.cycle, cfg.model.subject)
     policy = policy_arg(args.policy)
+    if args.out:  # before the simulation, not after it
+        from gaitpredict.rundir import check_writable
+
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise GaitError(f"--out {args.out}: exists and is not a directory; expected an output folder")
+        check_writable(args.out)
     sim = Simulator(cfg)
     r = sim.run(curves, start_phase=args.phase, cycles=args.cycles, policy=policy)
     realism = R.summary(r, curves, threshold_n=cfg.contact_threshold_n, model=sim.model, subject=cfg.model.subject)

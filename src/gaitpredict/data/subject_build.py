@@ -193,7 +193,7 @@ def add(name: str, model_path: str | Path, trials: list[str | Path], *, grf: lis
     try:
         model = mujoco.MjModel.from_xml_string(text)
     except ValueError as exc:
-        raise GaitError(f"{model_path}: the skeleton written from this model does not compile ({exc})") from None
+        raise GaitError(f"{model_path}: the skeleton written from this model does not compile ({osim.one_line(exc)})") from None
     cmap = osim.coordinate_map(figures)
     notes: list[str] = [f"model: {n}" for n in figures["notes"]]
     found = []

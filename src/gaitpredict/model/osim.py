@@ -320,6 +320,11 @@ def mjcf(figures: dict, cfg=None) -> str:
     return skeleton.build_mjcf(cfg or skeleton.ModelConfig(), figures=figures)
 
 
+def one_line(exc: Exception) -> str:
+    """MuJoCo's compile error (several lines: the message, then the element) on one line."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+
+
 def build(path: str | Path, out_dir: str | Path) -> dict:
     """Read an OpenSim model and write ``figures.json`` and ``model.xml`` (MJCF) into ``out_dir``.
 
@@ -333,8 +338,10 @@ def build(path: str | Path, out_dir: str | Path) -> dict:
     try:
         model = mujoco.MjModel.from_xml_string(text)
     except ValueError as exc:
-        raise DataFormatError(path, f"the skeleton written from this model does not compile ({exc})") from None
+        raise DataFormatError(path, f"the skeleton written from this model does not compile ({one_line(exc)})") from None
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise DataFormatError(out, "exists and is not a directory; expected an output folder (--out DIR)")
     out.mkdir(parents=True, exist_ok=True)
     fig_path, xml_path = out / "figures.json", out / "model.xml"
     fig_path.write_text(json.dumps(figures, indent=1) + "\n")

@@ -142,8 +142,8 @@ def rotation(ori) -> np.ndarray:
 def xml_root(path: Path, expected: str) -> ET.Element:
     """The root element of an XML file; unreadable or malformed XML is one line naming the file
     and what was ``expected``."""
-    try:
-        return ET.parse(path).getroot()
+    try:  # one feed: expat 2.5 re-scans a token that spans chunks, quadratic in a long text or comment
+        return ET.fromstring(Path(path).read_bytes())
     except ET.ParseError as exc:
         raise DataFormatError(path, f"malformed XML ({exc}); expected {expected}", line=exc.position[0]) from None
     except OSError as exc:
