@@ -92,6 +92,42 @@ def test_unknown_subject_is_one_line(tmp_path, monkeypatch, capsys):
     assert "expected built-in or a subject name" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("record", ['{}', '{"name": "x", "cycles": [{"name": "C0-1"}]}',
+                                    '{"name": "x", "cycles": [], "files": [{"role": "model"}]}',
+                                    '{"name": "x", "cycles": [{"name": "C0-1", "stride_time_s": "1.1", "stride_length_m": 1}]}'])
+def test_a_corrupted_subject_record_is_one_line(tmp_path, monkeypatch, capsys, record):
+    monkeypatch.setenv("GAITPREDICT_SUBJECTS", str(tmp_path))
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "subject.json").write_text(record)
+    for argv in (["subject", "show", "x"], ["subject", "list"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "subject.json: expected a subject record" in err
+
+
+def test_figures_without_a_body_are_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("GAITPREDICT_SUBJECTS", str(tmp_path))
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "subject.json").write_text('{"name": "x", "cycles": []}')
+    fig = json.loads(skeleton.FIGURES.read_text())
+    del fig["bodies"]["torso"]
+    (tmp_path / "x" / "figures.json").write_text(json.dumps(fig))
+    with pytest.raises(GaitError, match="figures.json: body torso: missing"):
+        subjects.figures("x")
+    fig["bodies"]["torso"] = {"mass": 1.0}
+    (tmp_path / "x" / "figures.json").write_text(json.dumps(fig))
+    with pytest.raises(GaitError, match="figures.json: body torso: missing, or without"):
+        subjects.figures("x")
+
+
+def test_loads_without_grf_is_refused(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("GAITPREDICT_SUBJECTS", str(tmp_path))
+    argv = ["subject", "add", "x", "--model", "m.osim", "--trials", "t.mot", "--loads", "g.xml"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "expected --grf too" in err and not list(tmp_path.iterdir())
+
+
 def test_add_cuts_at_the_grf_then_the_kinematics_and_undoes_the_treadmill(store):
     rec, c01 = store["record"], store["c01"]
     rows = rec["cycles"]

@@ -181,6 +181,8 @@ def add(name: str, model_path: str | Path, trials: list[str | Path], *, grf: lis
         raise GaitError("subject name 'built-in' is the built-in subject's; choose another name")
     if not trials:
         raise GaitError("expected at least one trial (--trials T1.mot ...)")
+    if loads is not None and not grf:
+        raise GaitError(f"--loads {loads}: names the feet of the GRF files; expected --grf too (one per trial)")
     if grf and len(grf) != len(trials):
         raise GaitError(f"{len(grf)} GRF file(s) for {len(trials)} trial(s); expected one per trial, in the same order")
     final = subjects.subject_dir(name, root=root)

@@ -33,6 +33,14 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 NAME_EXPECTED = "built-in or a name of letters, digits, '_' and '-' (at most 64, starting with a letter or digit)"
 
 
+#: What every cycle and file entry of a ``subject.json`` holds (``subject show`` prints them).
+CYCLE_KEYS = {"name", "stride_time_s", "stride_length_m"}
+TRIAL_CYCLE_KEYS = CYCLE_KEYS | {"trial", "start_s", "end_s", "speed_m_s", "measured_grf", "fit_worst_deg", "fit_mean_deg"}
+FILE_KEYS = {"role", "path", "sha256"}
+#: What every body of a subject's figures holds (``skeleton.build_mjcf`` reads them).
+BODY_KEYS = {"mass", "mass_center", "inertia_xx_yy_zz", "location_in_parent", "coordinates", "rotation_axes"}
+
+
 def valid_name(name: str) -> bool:
     return isinstance(name, str) and (name == BUILT_IN or NAME_PATTERN.fullmatch(name) is not None)
 
@@ -91,6 +99,17 @@ def _json(path: Path) -> dict:
     return data
 
 
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _cycle_entry(c) -> bool:
+    """A cycle of a ``subject.json``: its keys, numbers where numbers are printed."""
+    keys = TRIAL_CYCLE_KEYS if isinstance(c, dict) and "trial" in c else CYCLE_KEYS
+    return (isinstance(c, dict) and keys <= c.keys()
+            and all(_number(c[k]) for k in keys - {"name", "trial", "measured_grf"}))
+
+
 def info(name: str, *, root: Path | None = None) -> dict:
     """The subject's ``subject.json`` (provenance, cycles, fit errors, notes)."""
     if check_name(name) == BUILT_IN:
@@ -99,7 +118,15 @@ def info(name: str, *, root: Path | None = None) -> dict:
         return {"name": BUILT_IN, "model": "subject1 (Falisse et al. 2019), model/subject1.json",
                 "cycles": [{"name": c.name, "stride_time_s": c.stride_time_s, "stride_length_m": c.stride_length_m}
                            for c in default_library()], "notes": []}
-    return _json(_existing(name, root) / "subject.json")
+    path = _existing(name, root) / "subject.json"
+    rec = _json(path)
+    cycles = rec.get("cycles")
+    if (not isinstance(rec.get("name"), str) or not isinstance(cycles, list) or not isinstance(rec.get("files", []), list)
+            or not _number(rec.get("total_mass_kg", 0)) or not all(_cycle_entry(c) for c in cycles)
+            or not all(isinstance(f, dict) and FILE_KEYS <= f.keys() for f in rec.get("files", []))):
+        raise GaitError(f"{path}: expected a subject record (name, files, cycles with {', '.join(sorted(CYCLE_KEYS))}; "
+                        "gaitpredict subject add)")
+    return rec
 
 
 def figures(name: str = BUILT_IN, *, root: Path | None = None) -> dict:
@@ -110,6 +137,13 @@ def figures(name: str = BUILT_IN, *, root: Path | None = None) -> dict:
     fig = _json(path)
     if not isinstance(fig.get("bodies"), dict) or not isinstance(fig.get("contacts"), dict):
         raise GaitError(f"{path}: expected segment figures with 'bodies' and 'contacts' (gaitpredict model build)")
+    from gaitpredict.model.joints import ARM_BODIES, LEG_BODIES
+
+    bad = [b for b in LEG_BODIES + ARM_BODIES
+           if not isinstance(fig["bodies"].get(b), dict) or not BODY_KEYS <= fig["bodies"][b].keys()]
+    if bad:
+        raise GaitError(f"{path}: body {bad[0]}: missing, or without {', '.join(sorted(BODY_KEYS))} "
+                        "(gaitpredict model build writes the figures)")
     return fig
 
 
