@@ -181,6 +181,8 @@ def add(name: str, model_path: str | Path, trials: list[str | Path], *, grf: lis
         raise GaitError("subject name 'built-in' is the built-in subject's; choose another name")
     if not trials:
         raise GaitError("expected at least one trial (--trials T1.mot ...)")
+    if loads is not None and not grf:
+        raise GaitError(f"--loads {loads}: names the feet of the GRF files; expected --grf too (one per trial)")
     if grf and len(grf) != len(trials):
         raise GaitError(f"{len(grf)} GRF file(s) for {len(trials)} trial(s); expected one per trial, in the same order")
     final = subjects.subject_dir(name, root=root)
@@ -193,7 +195,7 @@ def add(name: str, model_path: str | Path, trials: list[str | Path], *, grf: lis
     try:
         model = mujoco.MjModel.from_xml_string(text)
     except ValueError as exc:
-        raise GaitError(f"{model_path}: the skeleton written from this model does not compile ({exc})") from None
+        raise GaitError(f"{model_path}: the skeleton written from this model does not compile ({osim.one_line(exc)})") from None
     cmap = osim.coordinate_map(figures)
     notes: list[str] = [f"model: {n}" for n in figures["notes"]]
     found = []
