@@ -7,6 +7,7 @@ import pickle
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -218,3 +219,42 @@ def test_ray_auto_without_a_cluster_is_one_line(capsys, run, monkeypatch):
     pytest.importorskip("ray")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     _error(["robustness", str(run), "--executor", "ray", "--address", "auto"], capsys, "ray: cannot join the cluster")
+
+
+def _damaged_npz_files(tmp_path):
+    """A text file, an empty file, a cut-off archive and an archive holding an object array."""
+    good = tmp_path / "good.npz"
+    np.savez(good, a=np.arange(10.0))
+    files = {"text": b"time\tknee\n0\t1\n", "empty": b"", "cut": good.read_bytes()[:60]}
+    out = []
+    for name, data in files.items():
+        p = tmp_path / f"{name}.npz"
+        p.write_bytes(data)
+        out.append(p)
+    obj = tmp_path / "object.npz"
+    np.savez(obj, x0=np.array([{"a": 1}], dtype=object), grf=np.array([None], dtype=object))
+    return out + [obj]
+
+
+def test_damaged_npz_files_are_one_line_and_never_suggest_unpickling(tmp_path, monkeypatch):
+    from gaitpredict.curves.curveset import CurveSet
+    from gaitpredict.data import subjects
+    from gaitpredict.errors import GaitError
+    from gaitpredict.predict import warmstart
+    from gaitpredict.sim.rollout import Rollout
+
+    def in_run_dir(p):  # the warm start and the measured GRF are read from a fixed name in a folder
+        d = tmp_path / f"dir-{p.stem}"
+        d.mkdir(exist_ok=True)
+        shutil.copyfile(p, d / warmstart.WARM_FILE)
+        return d
+
+    monkeypatch.setattr(subjects, "measured_grf_file", lambda name, root=None: Path(name))
+    loaders = [CurveSet.load, Rollout.load, NumpyPolicy.load, lambda p: warmstart.load(in_run_dir(p)),
+               lambda p: subjects.measured_grf_bw(str(p))]
+    for path in _damaged_npz_files(tmp_path):
+        for load in loaders:
+            with pytest.raises(GaitError) as e:
+                load(path)
+            msg = str(e.value)
+            assert "\n" not in msg and "allow_pickle" not in msg and path.stem in msg, msg

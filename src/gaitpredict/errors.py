@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import zipfile
+
 
 class GaitError(Exception):
     """An error the user can act on; the CLI prints it as one line and exits non-zero."""
@@ -20,6 +22,17 @@ class DataFormatError(GaitError):
         self.path = str(path)
         self.line = line
         self.column = column
+
+
+#: What ``np.load`` of a damaged, empty, truncated or foreign file raises (with ``allow_pickle=False``).
+NPZ_ERRORS = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile)
+
+
+def npz_reason(exc: BaseException) -> str:
+    """Why a .npz could not be read, in one line, without numpy's advice to load pickles (never done here)."""
+    if "pickle" in str(exc):
+        return "not a numpy .npz archive, or it holds pickled (object) data, which is never loaded"
+    return (str(exc).splitlines() or [type(exc).__name__])[0][:160]
 
 
 class ConfigError(GaitError):

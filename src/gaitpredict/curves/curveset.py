@@ -12,7 +12,7 @@ import numpy as np
 from gaitpredict import coordinates as C
 from gaitpredict import kernels
 from gaitpredict.curves import nurbs
-from gaitpredict.errors import GaitError
+from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 
 
 @dataclass(frozen=True)
@@ -135,8 +135,8 @@ class CurveSet:
                 meta = json.loads(str(z["__meta__"]))
                 return CurveSet(meta["name"], tuple(meta["coordinate_names"]), z["positions"], z["values"],
                                 z["weights"], meta["stride_time_s"], meta["stride_length_m"])
-        except (OSError, ValueError, KeyError) as exc:
-            raise GaitError(f"{path}: cannot read CurveSet .npz ({exc})") from None
+        except NPZ_ERRORS as exc:
+            raise GaitError(f"{path}: cannot read CurveSet .npz ({npz_reason(exc)})") from None
 
 
 LIBRARY_DIR = Path(__file__).parent / "library"

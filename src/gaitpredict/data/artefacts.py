@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitpredict.errors import GaitError
+from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 
 
 @dataclass(frozen=True)
@@ -117,6 +117,6 @@ def _load(path, kind: str) -> tuple[dict, dict]:
                 raise GaitError(f"{path}: expected a {kind} .npz, found {found}")
             meta = json.loads(str(z["__meta__"]))
             arrays = {k: z[k] for k in z.files if not k.startswith("__")}
-    except (OSError, ValueError, KeyError) as exc:
-        raise GaitError(f"{path}: cannot read {kind} .npz ({exc})") from None
+    except NPZ_ERRORS as exc:
+        raise GaitError(f"{path}: cannot read {kind} .npz ({npz_reason(exc)})") from None
     return meta, arrays

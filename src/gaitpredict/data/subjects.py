@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitpredict.errors import GaitError
+from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 
 BUILT_IN = "built-in"
 #: The built-in subject's figures (``model.skeleton.FIGURES``; named here, not imported: the
@@ -188,8 +188,8 @@ def measured_grf_bw(name: str = BUILT_IN, *, root: Path | None = None) -> np.nda
     try:
         with np.load(path, allow_pickle=False) as z:
             g = np.asarray(z["grf"], dtype=float)
-    except (OSError, ValueError, KeyError) as exc:
-        raise GaitError(f"{path}: cannot read the measured GRF ({exc})") from None
+    except NPZ_ERRORS as exc:
+        raise GaitError(f"{path}: cannot read the measured GRF ({npz_reason(exc)})") from None
     if g.ndim != 2 or g.shape[0] == 0 or not np.all(np.isfinite(g)):
         raise GaitError(f"{path}: expected a (cycles x samples) array of finite forces, found shape {g.shape}")
     return g

@@ -7,14 +7,13 @@ Prediction needs no torch: ``NumpyPolicy`` is what the simulator calls.
 from __future__ import annotations
 
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from gaitpredict import kernels
-from gaitpredict.errors import GaitError
+from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 from gaitpredict.policy.networks import forward
 
 
@@ -92,11 +91,8 @@ class NumpyPolicy:
                 parts = (z["obs_mean"], z["obs_std"], tuple(z[f"w{i}"].astype(np.float32) for i in range(n)),
                          tuple(z[f"b{i}"].astype(np.float32) for i in range(n)))
                 meta = json.loads(str(z["__meta__"]))
-        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
-            if "pickle" in str(exc):  # numpy's message suggests loading it unsafely: never
-                raise GaitError(f"{path}: not a policy .npz: it holds pickled (object) data, which is never "
-                                "loaded") from None
-            raise GaitError(f"{path}: cannot read policy .npz ({exc})") from None
+        except NPZ_ERRORS as exc:
+            raise GaitError(f"{path}: cannot read policy .npz ({npz_reason(exc)})") from None
         if not isinstance(meta, dict):
             raise GaitError(f"{path}: policy metadata is not a JSON object")
         NumpyPolicy.check_arrays(path, *parts)

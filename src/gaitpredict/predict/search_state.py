@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cma
 import numpy as np
 
-from gaitpredict.errors import GaitError
+from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 from gaitpredict.rundir import save_npz
 
 
@@ -98,9 +97,8 @@ def load_state(path: Path, problem: str) -> dict:
         meta["best_x"] = arrays["best_x"]
     except GaitError:
         raise
-    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
-        raise GaitError(f"{path}: damaged or not a search state ({type(exc).__name__}: "
-                        f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+    except NPZ_ERRORS as exc:
+        raise GaitError(f"{path}: damaged or not a search state ({type(exc).__name__}: {npz_reason(exc)})") from None
     if meta["generation"] != len(meta["history"]):
         raise GaitError(f"{path}: records {len(meta['history'])} generations, says {meta['generation']}")
     if meta.get("problem") != problem:

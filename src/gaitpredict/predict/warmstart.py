@@ -20,7 +20,7 @@ from pathlib import Path
 import cma
 import numpy as np
 
-from gaitpredict.errors import GaitError
+from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 from gaitpredict.rundir import save_npz
 
 FINAL_FILE, WARM_FILE = "search_final.npz", "warm_start.npz"
@@ -59,8 +59,8 @@ def load(run_dir: Path) -> WarmStart | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             ws = WarmStart(z["x0"].astype(float), float(z["sigma0"]), z["stds"].astype(float), str(z["source"]))
-    except (OSError, ValueError, KeyError) as exc:
-        raise GaitError(f"{path}: damaged or not a warm start ({exc})") from None
+    except NPZ_ERRORS as exc:
+        raise GaitError(f"{path}: damaged or not a warm start ({npz_reason(exc)})") from None
     if ws.x0.ndim != 1 or ws.stds.shape != ws.x0.shape or not (np.isfinite(ws.x0).all() and np.isfinite(ws.stds).all()):
         raise GaitError(f"{path}: x0 and stds of one length expected")
     return ws
@@ -84,8 +84,8 @@ def from_run(source_dir: Path, labels: list[str], lo: np.ndarray, hi: np.ndarray
         with np.load(path, allow_pickle=False) as z:
             best, sigma, stds = z["best_x"].astype(float), float(z["sigma"]), z["stds"].astype(float)
             old_labels, old_lo, old_hi = [str(s) for s in z["labels"]], z["lo"].astype(float), z["hi"].astype(float)
-    except (OSError, ValueError, KeyError) as exc:
-        raise GaitError(f"{path}: damaged ({exc})") from None
+    except NPZ_ERRORS as exc:
+        raise GaitError(f"{path}: damaged ({npz_reason(exc)})") from None
     if old_labels != list(labels):
         raise GaitError(f"{source_dir}: searched another modification space ({len(old_labels)} parameters, "
                         f"this run {len(labels)}); cannot warm-start from it")

@@ -61,7 +61,7 @@ class Rollout:
 
     @staticmethod
     def load(path) -> Rollout:
-        from gaitpredict.errors import GaitError
+        from gaitpredict.errors import NPZ_ERRORS, GaitError, npz_reason
 
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -74,8 +74,8 @@ class Rollout:
                 return Rollout(float(sp), float(per), float(dt), int(cyc), str(z["failure"]), float(ft),
                                {"r": z["heel_r"].tolist(), "l": z["heel_l"].tolist()}, z["qpos"], z["grf"],
                                float(tq), int(n), **loads)
-        except (OSError, ValueError, KeyError) as exc:
-            raise GaitError(f"{path}: cannot read Rollout .npz ({exc})") from None
+        except NPZ_ERRORS as exc:
+            raise GaitError(f"{path}: cannot read Rollout .npz ({npz_reason(exc)})") from None
 
     def coordinates(self) -> np.ndarray:
         """Model coordinates (nstep x 29)."""
