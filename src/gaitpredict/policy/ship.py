@@ -39,10 +39,13 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 
 def train_command(run_dir: Path, cfg: dict, samples: int) -> str:
-    """The ``gaitpredict train`` command of one stage (non-default settings as --set)."""
+    """The ``gaitpredict train`` command of one stage: its non-default settings as --set, except
+    fields today's configuration no longer has (an earlier version's, which today's ``train``
+    would refuse; the stage's whole config stays in the record beside the command)."""
     defaults = _flat(config_util.to_dict(PPOConfig()))
     sets = [f"--set {k}={','.join(map(str, v)) if isinstance(v, list) else v}"
-            for k, v in _flat(cfg).items() if k not in ("clips", "seed", "total_steps") and defaults.get(k) != v]
+            for k, v in _flat(cfg).items()
+            if k not in ("clips", "seed", "total_steps") and k in defaults and defaults[k] != v]
     cmd = f"gaitpredict train --clips {cfg['clips']} --seed {cfg['seed']} --steps {cfg['total_steps']} --run-dir {run_dir}"
     cmd = " ".join([cmd, *sets])
     if samples < cfg["total_steps"]:
