@@ -26,6 +26,10 @@ of the gait2392 and Rajagopal families: ``CustomJoint`` with a ``SpatialTransfor
 - a joint coordinate the model lacks (a welded lumbar joint) turns about the canonical axis;
 - contact spheres are subject1's scaled by foot length: their heights are calibrated on subject1's
   C0 cycles (``calibrate``), not on this subject's.
+
+(About 360 lines: ``read_figures`` is one pass over the model's bodies and joints, and the passes
+that complete what a model lacks sit beside it; the XML reading, the joint tables, the knee pin and
+the patella live in their own modules.)
 """
 
 from __future__ import annotations
