@@ -74,11 +74,13 @@ DOCUMENTED = {
     ("SimConfig", "min_swing_s", 0): "any lift-off counts before a heel strike",
     ("SimConfig", "min_pelvis_height_m", 0): "no fall by pelvis height",
     **{("RewardConfig", w, 0): "a reward weight of 0 drops the term"
-       for w in ("w_pose", "w_vel", "w_end", "w_com", "w_torque", "w_contact", "w_grf", "w_flight", "w_bounce")},
+       for w in ("w_pose", "w_vel", "w_end", "w_com", "w_torque", "w_contact", "w_grf", "w_flight", "w_bounce",
+                 "w_grf_shape")},
     ("EnvConfig", "variation_share", 0): "0: plain imitation",
     ("EnvConfig", "offset_deg", 0): "angle curves not offset",
     ("EnvConfig", "offset_m", 0): "pelvis height not offset",
     ("EnvConfig", "min_varied", 0): "no least number of varied joints",
+    ("EnvConfig", "stop_held", 0): "0: no stop holds its joint's reference",
     **{("EnvConfig", k, (0, 0)): "(0, 0): no joint varied that way"
        for k in ("offset_count", "stop_count", "weak_count", "mass_count")},
     ("EnvConfig", "stop_cut", (0, 0)): "(0, 0): stops at the reference's own extremes",

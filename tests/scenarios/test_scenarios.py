@@ -228,7 +228,9 @@ def test_each_scenario_runs_end_to_end_for_two_generations(tmp_path, spec, capsy
     import json
 
     pred = json.loads((run / "prediction.json").read_text())
-    assert pred["generations"] == 2 and pred["reproduced"] and pred["scenario"] == resolved.name
+    # two generations, or fewer where the target is reached first (the reference walks)
+    assert pred["generations"] == 2 or (pred["generations"] < 2 and pred["stop"] == "target objective reached")
+    assert pred["reproduced"] and pred["scenario"] == resolved.name
     assert len(pred["constraints"]) == len(compile_scenario(resolved).scenario.objective.constraints)
 
 

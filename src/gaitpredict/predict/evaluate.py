@@ -21,6 +21,8 @@ from gaitpredict.sim.rollout import Rollout
 from gaitpredict.sim.simulator import Simulator
 
 _NAMED = Rule("a name or a path", lambda s: s.strip() != "")
+_SHA256 = Rule("'' or a sha256 (64 hex digits)",
+               lambda s: s == "" or (len(s) == 64 and all(c in "0123456789abcdef" for c in s)))
 
 
 def _knee_brace() -> SimConfig:
@@ -28,7 +30,7 @@ def _knee_brace() -> SimConfig:
 
 
 @checked(reference=_NAMED, policy=_NAMED, start=one_of("reference", "within_stops"),
-         start_phase=between(0.0, 1.0, high_open=True))
+         start_phase=between(0.0, 1.0, high_open=True), policy_sha256=_SHA256)
 @dataclass(frozen=True)
 class ScenarioConfig:
     """What is simulated: the reference cycle, the policy, the body's condition (``sim.condition``),
