@@ -98,7 +98,6 @@ def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -
         scale = cfg.offset_m if name in C.TRANSLATIONS else np.radians(cfg.offset_deg)
         values[j] += scale * rng.uniform(-1.0, 1.0, curves.n_control)
         changed.append(j)
-    varied = curves.derived(name=f"{curves.name}+var", positions=curves.positions, values=values, changed=changed)
     ref = curves.targets(np.linspace(0.0, 1.0, 64))[:, 6:]
     stops, held = [], []
     for j in stop_j:
@@ -112,8 +111,7 @@ def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -
             values[k] = np.clip(values[k], low, high)
             changed.append(k)
             held.append(name)
-    if held:
-        varied = curves.derived(name=f"{curves.name}+var", positions=curves.positions, values=values, changed=changed)
+    varied = curves.derived(name=f"{curves.name}+var", positions=curves.positions, values=values, changed=changed)
     weak = [(C.ACTUATED[j], scale, scale) for j in weak_j for scale in [float(rng.uniform(*cfg.weak_scale))]]
     n_mass = int(rng.integers(cfg.mass_count[0], cfg.mass_count[1] + 1))
     mass = [(MASS_SEGMENTS[k], float(rng.uniform(*cfg.mass_scale)))

@@ -156,11 +156,11 @@ class StancePhases:
 
 
 def contact_terms(grf_bw: np.ndarray, threshold_bw: float, stance: np.ndarray, before: np.ndarray,
-                  cfg: RewardConfig, grf_ref_bw: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                  cfg: RewardConfig, grf_ref_bw: np.ndarray) -> dict[str, np.ndarray]:
     """The contact terms (module docstring) from each environment's vertical GRF of both feet at
     every physics step of the interval, (E x steps x 2) in body weights, the measured stance state
     at its end, (E x 2), each foot's contact state at the end of the previous interval, (E x 2), and
-    the measured vertical GRF at its end, (E x 2; needed when ``w_grf_shape`` > 0)."""
+    the measured vertical GRF at its end, (E x 2)."""
     on = grf_bw > threshold_bw
     changes = np.sum(np.diff(np.concatenate([before[:, None, :], on], axis=1), axis=1) != 0, axis=1)
     t = {"contact": np.mean(on[:, -1, :] == stance, axis=1),
