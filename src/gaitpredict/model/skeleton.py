@@ -70,7 +70,8 @@ _SUBJECT = Rule("built-in or a subject name (letters, digits, '_' and '-')", _su
 @checked(subject=_SUBJECT, timestep_s=between(0.0, 0.05, low_open=True), kp_hip=POSITIVE, kp_knee=POSITIVE, kp_ankle=POSITIVE,
          kp_subtalar=POSITIVE, kp_lumbar=POSITIVE, kp_arm=POSITIVE, kp_elbow=POSITIVE, damping_factor=POSITIVE,
          friction=POSITIVE, foot_sphere_radius_m=between(0.0, 0.1, low_open=True), foot_solref_s=between(0.0, 1.0, low_open=True),
-         foot_dampratio=POSITIVE, foot_solimp_width_m=POSITIVE)
+         foot_dampratio=POSITIVE, foot_solimp_width_m=POSITIVE, foot_solimp_dmin=between(0.0, 1.0, low_open=True, high_open=True),
+         foot_solimp_dmax=between(0.0, 1.0, low_open=True, high_open=True))
 @dataclass(frozen=True)
 class ModelConfig:
     """Physics settings of the skeleton."""
@@ -88,13 +89,17 @@ class ModelConfig:
     damping_factor: float = 1.4
     friction: float = 1.0
     foot_sphere_radius_m: float = 0.025
-    #: Foot-floor contact softness (MuJoCo solref: time constant s, damping ratio; solimp width m),
-    #: on the foot spheres and the floor alike. Softer and overdamped than the earlier 0.01 / 1: with
-    #: an early checkpoint of the shipped policy's second stage it gave fewer contact onsets per
-    #: stride (5 vs 7) and lower force peaks (2.6 vs 3.2 BW) (docs/simulator.md).
+    #: Foot-floor contact softness (MuJoCo solref: time constant s, damping ratio; solimp: impedance
+    #: dmin at first touch rising to dmax at ``foot_solimp_width_m`` of penetration), on the foot
+    #: spheres and the floor alike. With MuJoCo's default impedance (0.9-0.95 over 1 mm) a forefoot
+    #: sphere carrying the foot alone in pre-swing lost all contact for one physics step and landed
+    #: again (2-4 contact onsets per stride); a lower impedance at first touch keeps that sphere on
+    #: the ground (docs/simulator.md).
     foot_solref_s: float = 0.025
-    foot_dampratio: float = 1.5
-    foot_solimp_width_m: float = 0.001
+    foot_dampratio: float = 1.0
+    foot_solimp_width_m: float = 0.004
+    foot_solimp_dmin: float = 0.75
+    foot_solimp_dmax: float = 0.9
     #: Whose body: "built-in" (subject1 of Falisse et al. 2019) or a subject added with
     #: ``gaitpredict subject add`` (``data.subjects``); it also picks the cycle library.
     subject: str = "built-in"
@@ -153,6 +158,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
     B = fig["bodies"]
     contacts = contacts or fig["contacts"]
     r_foot = cfg.foot_sphere_radius_m
+    solimp = f"{cfg.foot_solimp_dmin:.6g} {cfg.foot_solimp_dmax:.6g} {cfg.foot_solimp_width_m:.6g}"
     out: list[str] = []
 
     def joints(body: str) -> str:
@@ -192,7 +198,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
         foot_geoms = "".join(
             f'<geom name="{name}_{side}" type="sphere" pos="{_v(pos)}" size="{r_foot}" contype="{_FEET}" '
             f'conaffinity="{_FLOOR}" solref="{cfg.foot_solref_s:.6g} {cfg.foot_dampratio:.6g}" '
-            f'solimp="0.9 0.95 {cfg.foot_solimp_width_m:.6g}" material="foot"/>'
+            f'solimp="{solimp}" material="foot"/>'
             for name, pos in spheres
         ) + (f'<geom name="sole_{side}" type="box" pos="{_v([0.09, c["heel_y"], 0])}" size="0.1 0.012 0.04" '
              'contype="0" conaffinity="0" material="body"/>')
@@ -282,7 +288,7 @@ def build_mjcf(cfg: ModelConfig = ModelConfig(), *, contacts: dict | None = None
   <worldbody>
     <light pos="0 4 2" dir="0 -1 -0.4" directional="true"/>
     <geom name="floor" type="plane" size="0 0 1" zaxis="0 1 0" material="grid" contype="{_FLOOR}"
-          solref="{cfg.foot_solref_s:.6g} {cfg.foot_dampratio:.6g}" solimp="0.9 0.95 {cfg.foot_solimp_width_m:.6g}"
+          solref="{cfg.foot_solref_s:.6g} {cfg.foot_dampratio:.6g}" solimp="{solimp}"
           conaffinity="{_RIGHT | _LEFT | _UPPER | _FEET}"/>
     <body name="pelvis" pos="0 0.95 0">
       <freejoint name="pelvis"/>
