@@ -1,9 +1,7 @@
 """Several seeds of one scenario, before and after the secondary criterion.
 
-Runs ``gaitpredict predict --seeds N`` on a scenario (default ``hip_flexion_limit_right``: the
-default ``knee_brace`` has no feasible candidate within its budget with the shipped policy, so
-nothing ranks its predictions; docs/prediction.md) with the secondary
-criterion ``preserve`` (weight 1), then reads the consensus of each seed's prediction ("after")
+Runs ``gaitpredict predict --seeds N`` on a scenario (default: the default prediction,
+``knee_brace``) with the secondary criterion ``preserve`` (weight 1), then reads the consensus of each seed's prediction ("after")
 and of each seed's first feasible candidate ("before": what the search without a secondary
 criterion predicts; the searches are identical up to that candidate). Writes
 benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed spread against the predicted change,
@@ -47,7 +45,7 @@ def _check(c: dict, names: list[str]) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", default="hip_flexion_limit_right")
+    p.add_argument("--scenario", default="knee_brace")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--run-dir", default="runs/seeds-bench")
     args = p.parse_args()
