@@ -38,13 +38,20 @@ def _flat(d: dict, prefix: str = "") -> dict:
     return out
 
 
+#: Settings added after some stages were trained, with the value those stages ran with.
+ADDED_LATER = {"env.sim.correction_ramp": False, "env.sim.model.foot_solimp_dmin": 0.9,
+               "env.sim.model.foot_solimp_dmax": 0.95}
+
+
 def train_command(run_dir: Path, cfg: dict, samples: int) -> str:
-    """The ``gaitpredict train`` command of one stage: its non-default settings as --set, except
-    fields today's configuration no longer has (an earlier version's, which today's ``train``
-    would refuse; the stage's whole config stays in the record beside the command)."""
+    """The ``gaitpredict train`` command of one stage: its non-default settings as --set (a
+    setting the stage's config lacks takes its value from ``ADDED_LATER``), except fields today's
+    configuration no longer has (an earlier version's, which today's ``train`` would refuse; the
+    stage's whole config stays in the record beside the command)."""
     defaults = _flat(config_util.to_dict(PPOConfig()))
+    flat = {**ADDED_LATER, **_flat(cfg)}
     sets = [f"--set {k}={','.join(map(str, v)) if isinstance(v, list) else v}"
-            for k, v in _flat(cfg).items()
+            for k, v in flat.items()
             if k not in ("clips", "seed", "total_steps") and k in defaults and defaults[k] != v]
     cmd = f"gaitpredict train --clips {cfg['clips']} --seed {cfg['seed']} --steps {cfg['total_steps']} --run-dir {run_dir}"
     cmd = " ".join([cmd, *sets])

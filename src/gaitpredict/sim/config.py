@@ -22,6 +22,12 @@ class SimConfig:
     control_substeps: int = 16
     #: Largest policy correction added to a joint target (rad).
     max_correction_rad: float = 0.5
+    #: Move each policy correction linearly over its control interval, from the last interval's to
+    #: the new one (a first-order hold; False: held for the interval, a zero-order hold). A held
+    #: correction changes the servo torques in one physics step every interval, and MuJoCo's contact
+    #: forces follow at once: a foot carrying 300 N at toe-off dropped below the contact threshold
+    #: at an interval's first step and made a second contact onset (docs/simulator.md).
+    correction_ramp: bool = True
     #: A foot is in contact when its vertical ground force exceeds this (N, ~3 % of body weight).
     contact_threshold_n: float = 20.0
     #: A heel strike needs the foot off the ground at least this long before (s).

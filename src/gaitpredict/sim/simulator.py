@@ -54,6 +54,11 @@ class Simulator:
         self.obs_size = layout.OBS_SIZE
         self.nstate = mujoco.mj_stateSize(self.model, FULLPHYSICS)
         self._block = np.empty((1, cfg.control_substeps, self.model.nu))  # one interval's controls
+        # the last interval's correction, and what of the step from it to the new one each physics
+        # step of an interval has still to go (``SimConfig.correction_ramp``)
+        self._held = np.zeros(self.model.nu)
+        sub = cfg.control_substeps
+        self._ramp_rest = (sub - 1 - np.arange(sub))[:, None] / sub if cfg.correction_ramp else None
         self._ids = np.array([self.row], np.int32)
         # Views of this simulation's row of the batch, read every control interval (a property
         # access costs more than the arithmetic): pose and velocities (its state), and what MuJoCo
@@ -139,6 +144,7 @@ class Simulator:
         self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
         self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
+        self._held[:] = 0.0
 
     def _allocate(self, nstep: int) -> None:
         """The arrays of a run of ``nstep`` steps (filled as it advances; a run that falls early
@@ -242,14 +248,18 @@ class Simulator:
         return True
 
     def controls(self, correction: np.ndarray, out: np.ndarray) -> bool:
-        """The next interval's servo targets, reference + ``correction``, into ``out`` (sub x nu);
-        False when the correction is not finite."""
+        """The next interval's servo targets, reference + ``correction`` (ramped from the last
+        interval's with ``SimConfig.correction_ramp``), into ``out`` (sub x nu); False when the
+        correction is not finite."""
         i0, sub = self.steps, self.cfg.control_substeps
         if not math.isfinite(correction.sum()):
             return False
         if i0 + sub > self._targets_ready:
             self._extend_targets(i0 + sub)
         np.add(self.targets[i0:i0 + sub], correction, out=out)
+        if self._ramp_rest is not None:
+            out += self._ramp_rest * (self._held - correction)
+            self._held[:] = correction
         return True
 
     def _stepped(self, k: int) -> None:
