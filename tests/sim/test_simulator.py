@@ -256,3 +256,29 @@ def test_pelvis_up_heading_closed_form():
     c, s, up = np.cos(yaw), np.sin(yaw), R[:, :, 1]
     expected = np.stack([c * up[:, 0] - s * up[:, 2], up[:, 1], s * up[:, 0] + c * up[:, 2]], axis=1)
     np.testing.assert_allclose(pelvis_up_heading(euler), expected, atol=1e-12)
+
+
+def test_corrections_ramp_over_their_interval(library):
+    """With ``correction_ramp`` the servo targets move linearly from the last interval's correction
+    to the new one, reaching it at the interval's last step; a new run starts from none. Held, the
+    new correction applies from the first step."""
+    sub = SimConfig().control_substeps
+    first, second = np.full(23, 0.2), np.linspace(-0.3, 0.3, 23)
+    share = (np.arange(sub) + 1)[:, None] / sub
+    out = np.empty((sub, 23))
+    ramped = Simulator()
+    for _ in range(2):  # the second start forgets the first run's corrections
+        ramped.start(library[0], max_seconds=1.0)
+        ramped.controls(first, out)
+        np.testing.assert_allclose(out - ramped.targets[:sub], share * first, atol=1e-15)
+        ramped.controls(second, out)
+        np.testing.assert_allclose(out - ramped.targets[:sub], first + share * (second - first), atol=1e-15)
+    held = Simulator(SimConfig(correction_ramp=False))
+    held.start(library[0], max_seconds=1.0)
+    for c in (first, second):
+        held.controls(c, out)
+        np.testing.assert_allclose(out - held.targets[:sub], np.broadcast_to(c, out.shape), atol=1e-15)
+    # no correction: the two holds step the same physics
+    a = Simulator().run(library[0], cycles=1)
+    b = Simulator(SimConfig(correction_ramp=False)).run(library[0], cycles=1)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
