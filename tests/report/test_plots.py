@@ -188,3 +188,24 @@ def test_cycles_one_panel_per_coordinate(tmp_path, figures, library):
     tx = _lines(used[C.index("pelvis_tx")])[0].get_ydata()  # steady progression added back
     np.testing.assert_allclose(tx, library[0].evaluate(np.arange(100) / 100)[0][:, C.index("pelvis_tx")], atol=1e-12)
     assert [t.get_text() for t in used[0].get_legend().get_texts()] == ["trial0", "trial1"]
+
+
+def test_figure1_data_is_what_the_figure_plots(library):
+    from gaitpredict.predict.compensation import reference_cycle
+
+    ref = reference_cycle(library[0])
+    preds = np.stack([reference_cycle(library[k]) for k in (1, 2, 3)])
+    preds[1, 40] = np.nan  # a failed prediction: left out
+    data = plots.figure1_data(ref, preds, ["knee_angle_r", "pelvis_ty"], "13th")
+    assert data["cycle"] == "13th" and data["predictions"] == 2
+    knee, height = data["coordinates"]["knee_angle_r"], data["coordinates"]["pelvis_ty"]
+    assert knee["unit"] == "deg" and height["unit"] == "m"
+    j = C.index("knee_angle_r")
+    both = np.degrees(preds[[0, 2], :, j])
+    np.testing.assert_allclose(knee["reference"], np.degrees(ref[:, j]), atol=1e-4)
+    np.testing.assert_allclose(knee["mean"], both.mean(axis=0), atol=1e-4)
+    np.testing.assert_allclose(knee["sd"], both.std(axis=0), atol=1e-4)
+    np.testing.assert_allclose(knee["low"], both.min(axis=0), atol=1e-4)
+    np.testing.assert_allclose(knee["high"], both.max(axis=0), atol=1e-4)
+    none = plots.figure1_data(ref, preds[:0], ["knee_angle_r"], "first")
+    assert none["predictions"] == 0 and "mean" not in none["coordinates"]["knee_angle_r"]

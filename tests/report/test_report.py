@@ -213,6 +213,8 @@ def test_embedded_figures_are_the_run_images(finished_run, report):
             px = np.asarray(im.convert("L"))
             assert px.std() > 5  # a drawn figure, not a blank canvas
     assert data[0][2].startswith("Figure 1") and data[-1][2] == "animated preview"
+    fig1 = json.loads((finished_run / "figures" / "figure1.json").read_text())  # the figure's data
+    assert "knee_angle_r" in fig1["coordinates"] and len(fig1["coordinates"]["knee_angle_r"]["reference"]) == 101
     assert data[-1][1] == (finished_run / "video.gif").read_bytes()
     assert page.videos and page.videos[0]["src"] == "video.webm"
 

@@ -22,7 +22,7 @@ from gaitpredict.predict import compensation
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict.run import load_config
 from gaitpredict.report import plots
-from gaitpredict.rundir import check_writable, write_text
+from gaitpredict.rundir import check_writable, write_json, write_text
 from gaitpredict.sim import realism
 from gaitpredict.sim.rollout import Rollout
 
@@ -78,9 +78,11 @@ def write_report(run_dir: Path, *, video: bool = True, c1_cycles=()) -> Path:
         preds = np.array([best_cycle]) if best_cycle is not None else np.zeros((0, 101, 29))
     names = [c.name for c in space.coordinates] + [n for n in plots.MAIN_COORDINATES
                                                      if n not in [c.name for c in space.coordinates]]
+    cycle_label = _ordinal(k13 + 1) if k13 >= 0 else "first"
+    write_json(fig_dir / "figure1.json", plots.figure1_data(ref_cycle, preds, names, cycle_label))
     figures = [(plots.plot_figure1(ref_cycle, preds, names, fig_dir / "figure1.png",
                                    c1=[c for c in c1_cycles], limits=_limits(scen),
-                                   cycle_label=_ordinal(k13 + 1) if k13 >= 0 else "first"),
+                                   cycle_label=cycle_label),
                 f"Figure 1: joint angles during the {_ordinal(k13 + 1)} gait cycle; green C0 reference, red every successful "
                 "robustness prediction" + (", blue C1" if c1_cycles else ""))]
     figures.append((plots.plot_convergence(run_dir / "generations.csv", fig_dir / "convergence.png"),

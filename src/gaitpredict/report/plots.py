@@ -65,6 +65,23 @@ def _save(fig, path, *, tight: bool = True) -> Path:
     return path
 
 
+def figure1_data(reference: np.ndarray, predictions: np.ndarray, names: list[str], cycle_label: str) -> dict:
+    """What Figure 1 plots, per coordinate (deg, or m): the reference cycle and the successful
+    predictions' mean, standard deviation, lowest and highest at every % of the cycle (101 samples)."""
+    ok = np.array([p for p in predictions if np.all(np.isfinite(p))]).reshape(-1, *reference.shape)
+    out = {"cycle": cycle_label, "predictions": int(ok.shape[0]), "coordinates": {}}
+    for name in names:
+        j = C.COORDINATES.index(name)
+        scale, unit = _unit(name)
+        row = {"unit": unit, "reference": (scale * reference[:, j]).round(4).tolist()}
+        if ok.shape[0]:
+            y = scale * ok[:, :, j]
+            row.update(mean=y.mean(axis=0).round(4).tolist(), sd=y.std(axis=0).round(4).tolist(),
+                       low=y.min(axis=0).round(4).tolist(), high=y.max(axis=0).round(4).tolist())
+        out["coordinates"][name] = row
+    return out
+
+
 def plot_figure1(reference: np.ndarray, predictions: np.ndarray, names: list[str], path, *,
                  c1: list[np.ndarray] = (), limits: dict[str, list[tuple[str, float]]] | None = None,
                  cycle_label: str = "13th") -> Path:
