@@ -54,10 +54,10 @@ DOCUMENTED = {
     ("Objective", "device_constraint_weight", 0): "device constraints reported, not counted",
     ("Objective", "device_tolerance_deg", 0): "a device's constraint at its exact angle",
     **{(c, "weight", 0): "weight 0: the term is not scored"
-       for c in ("Heading", "Speed", "GrfSymmetry", "Flight", "GrfPeak")},
+       for c in ("Heading", "Speed", "GrfSymmetry", "Flight", "GrfPeak", "Onsets")},
     **{("Secondary", k, 0): "weight 0: the term does not rank the feasible gaits" for k in ("preserve", "effort")},
     ("Heading", "tolerance_deg_per_cycle", 0): "no tolerance", ("GrfSymmetry", "tolerance_pct", 0): "no tolerance",
-    ("Flight", "tolerance_pct", 0): "no tolerance",
+    ("Flight", "tolerance_pct", 0): "no tolerance", ("Onsets", "tolerance", 0): "no tolerance",
     **{(c, k, v): "an offset bound (deg or m)" for c in ("SearchCoordinate", "CoordinateBounds") for k in ("low", "high")
        for v in (-1, 0)},
     ("Search", "phase_shift", 0): "false: no phase shifts",
@@ -147,7 +147,7 @@ def test_the_walk_covers_every_config_class():
     assert names == {"PredictConfig", "ScenarioConfig", "SimConfig", "ModelConfig", "ObjectiveConfig", "Term",
                      "PPOConfig", "EnvConfig", "RewardConfig", "FitConfig", "ModificationSpace", "CoordinateBounds",
                      "ConditionConfig", "JointStop", "JointLock", "TorqueLimit", "AddedMass", "Sole", "Scenario",
-                     "Objective", "Constraint", "Heading", "Speed", "GrfSymmetry", "Secondary", "Flight", "GrfPeak",
+                     "Objective", "Constraint", "Heading", "Speed", "GrfSymmetry", "Secondary", "Flight", "GrfPeak", "Onsets",
                      "Search", "SearchCoordinate"}
 
 

@@ -26,3 +26,16 @@ def test_flight_and_grf_peak_terms_score_only_beyond_their_limits():
     assert flight(walking) == 0.0 and grf_peak(walking) == 0.0
     assert flight(hopping) == pytest.approx(20.0 - 0.5, abs=0.5)  # 20 % of every cycle in the air
     assert grf_peak(hopping) == pytest.approx(2.5 - 1.6, abs=0.1)
+
+
+def test_onsets_term_counts_what_realism_counts():
+    from gaitpredict.predict.objective import onsets
+    from gaitpredict.sim import realism
+    from tests.sim.test_realism import synthetic_walk
+
+    assert onsets(synthetic_walk()) == 0.0  # one contact per foot per cycle
+    bouncing = synthetic_walk(bounce=True)  # both feet: a second onset in every stance
+    rows = realism.cycle_measures(bouncing)[-5:]
+    extra = np.mean([[r["onsets_r"] - 1, r["onsets_l"] - 1] for r in rows])
+    assert extra > 0.5 and onsets(bouncing, last=5) == pytest.approx(extra)
+    assert onsets(bouncing, last=5, tolerance=0.5) == pytest.approx(extra - 0.5)

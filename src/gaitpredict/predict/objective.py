@@ -6,7 +6,7 @@ plus a pathology term; here that is a ``constraint`` on any coordinate (its peak
 in each scored cycle kept at most or at least a limit: the stiff knee's "right-knee flexion at most
 20 deg" is ``knee_angle_r`` minimum at least -20). Beyond the paper: ``heading`` keeps the walk
 straight, ``speed`` asks for a walking speed, ``grf_symmetry`` for equal loading of both feet,
-``effort`` for cheap gaits, and ``flight`` and ``grf_peak`` for the realism of human walking.
+``effort`` for cheap gaits, and ``flight``, ``grf_peak`` and ``onsets`` for the realism of human walking.
 
 Every term sees the scenario's cycle counts: ``cycles`` (the walk) and ``last`` (the scored cycles,
 the last ones of the walk). New terms register in ``TERMS`` without touching the optimiser.
@@ -117,6 +117,18 @@ def grf_peak(r: Rollout, *, body_weight_n: float = 608.2, limit_bw: float = 1.6,
     return float(max(np.percentile(g.max(axis=1), 95) / body_weight_n - limit_bw, 0.0))
 
 
+def onsets(r: Rollout, *, threshold_n: float = 20.0, last: int = 10, tolerance: float = 0.0) -> float:
+    """Contact onsets beyond one per foot and cycle, mean over the scored cycles and both feet,
+    beyond ``tolerance``, at least 0 (a foot that scuffs in swing or bounces makes more than one;
+    ``sim.realism`` counts them the same way). 0 with no completed cycle."""
+    bounds = r.cycle_bounds()[-int(last):]
+    if not bounds:
+        return 0.0
+    on = r.grf_vertical_n > threshold_n
+    extra = [np.sum(on[a:b] & ~on[a - 1:b - 1], axis=0) - 1 for a, b in bounds if a > 0]
+    return float(max(np.mean(np.maximum(extra, 0)) - tolerance, 0.0)) if extra else 0.0
+
+
 def grf_symmetry(r: Rollout, *, tolerance_pct: float = 5.0, last: int = 10) -> float:
     """Mean over the scored cycles of the difference between the feet's peak vertical GRF, in %
     of their mean, beyond a tolerance, at least 0 (0 with no completed cycle)."""
@@ -150,7 +162,7 @@ def effort(r: Rollout) -> float:
 
 
 TERMS = {"failure": failure, "constraint": constraint, "heading": heading, "speed": speed, "flight": flight,
-         "grf_peak": grf_peak, "grf_symmetry": grf_symmetry, "effort": effort, "preserve": preserve}
+         "grf_peak": grf_peak, "onsets": onsets, "grf_symmetry": grf_symmetry, "effort": effort, "preserve": preserve}
 #: The terms of the secondary criterion (``ObjectiveConfig.secondary``); ``preserve`` is only one.
 SECONDARY = ("preserve", "effort")
 #: Parameters every term gets from the objective (the walk's and the scored cycles; the reference

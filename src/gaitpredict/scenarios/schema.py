@@ -118,6 +118,17 @@ class GrfPeak:
     limit_bw: float = 1.6
 
 
+@checked(weight=NON_NEGATIVE, tolerance=NON_NEGATIVE, threshold_n=POSITIVE)
+@dataclass(frozen=True)
+class Onsets:
+    """One contact per foot per stride: contact onsets beyond one per foot and cycle (a foot that
+    scuffs in swing or bounces), mean over the scored cycles and feet, beyond a tolerance."""
+
+    weight: float = 0.0
+    tolerance: float = 0.0
+    threshold_n: float = 20.0
+
+
 @checked(failure_weight=POSITIVE, device_tolerance_deg=NON_NEGATIVE, device_constraint_weight=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Objective:
@@ -138,6 +149,7 @@ class Objective:
     secondary: Secondary = field(default_factory=Secondary)
     flight: Flight = field(default_factory=Flight)
     grf_peak: GrfPeak = field(default_factory=GrfPeak)
+    onsets: Onsets = field(default_factory=Onsets)
 
 
 @checked(name=_COORDINATE)
@@ -279,6 +291,9 @@ def objective_config(scenario: Scenario) -> O.ObjectiveConfig:
     if obj.grf_peak.weight:
         bw = body_weight_n(skeleton.load_model(skeleton.ModelConfig(subject=scenario.subject), scenario.condition.body()))
         terms.append(O.Term("grf_peak", obj.grf_peak.weight, (("body_weight_n", bw), ("limit_bw", obj.grf_peak.limit_bw))))
+    if obj.onsets.weight:
+        terms.append(O.Term("onsets", obj.onsets.weight, (("threshold_n", obj.onsets.threshold_n),
+                                                           ("tolerance", obj.onsets.tolerance))))
     secondary = tuple(O.Term(name, getattr(obj.secondary, name)) for name in O.SECONDARY if getattr(obj.secondary, name))
     return O.ObjectiveConfig(terms=tuple(terms), cycles=scenario.cycles, secondary=secondary,
                              scored_cycles=min(scenario.scored_cycles, scenario.cycles))
