@@ -84,8 +84,11 @@ def bare_stepping(seed: int) -> float:
     sim.start(_SPACE.apply(_BASE, vec), start_phase=0.0, max_seconds=15 * _BASE.stride_time_s)
     sim._extend_targets(sim.targets.shape[0])
     sub = sim.cfg.control_substeps
-    ctrl = np.repeat(np.clip(np.array(actions), -1, 1) * sim.cfg.max_correction_rad, sub, axis=0)
-    ctrl += sim.targets[: ctrl.shape[0]]
+    corrections = np.clip(np.array(actions), -1, 1) * sim.cfg.max_correction_rad
+    ctrl = np.empty((len(corrections) * sub, sim.model.nu))
+    for k, c in enumerate(corrections):  # the simulator's own servo targets (ramped corrections)
+        sim.steps = k * sub
+        sim.controls(c, ctrl[k * sub:(k + 1) * sub])
     m, d = sim.model, sim.data
     t0 = time.perf_counter()
     for row in ctrl:
