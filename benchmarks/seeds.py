@@ -9,8 +9,8 @@ the issue's check (on the modification space's coordinates and the hip, knee and
 spread at most 25 % of the change, or at most 1.5 deg), the compensations every seed shows, and
 the time to the first feasible candidate against the whole search.
 
-Run: .venv/bin/python benchmarks/seeds.py [--scenario NAME] [--seeds 5] [--run-dir runs/seeds-bench] (resumable:
-run it again on the same --run-dir after a kill).
+Run: .venv/bin/python benchmarks/seeds.py [--scenario NAME] [--seeds 5] [--run-dir runs/seeds-bench]
+[--set KEY=VALUE ...] [--tag TAG] (resumable: run it again on the same --run-dir after a kill).
 """
 
 from __future__ import annotations
@@ -48,6 +48,9 @@ def main() -> None:
     p.add_argument("--scenario", default="knee_brace")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--run-dir", default="runs/seeds-bench")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="more settings of every seed's search (e.g. search.patience=40)")
+    p.add_argument("--tag", default="", help="results file seeds_SCENARIO_TAG.json (default: seeds_SCENARIO.json)")
     args = p.parse_args()
     run = Path(args.run_dir)
     t0 = time.perf_counter()
@@ -55,7 +58,7 @@ def main() -> None:
         code = cli(["predict", "--resume", str(run), "--no-robustness", "--no-report"])
     else:
         code = cli(["predict", "--scenario", args.scenario, "--seeds", str(args.seeds), "--run-dir", str(run),
-                    "--set", "objective.secondary.preserve=1",
+                    "--set", "objective.secondary.preserve=1", *(x for kv in args.set for x in ("--set", kv)),
                     "--no-robustness", "--no-report"])
     if code:
         raise SystemExit(code)
@@ -70,7 +73,8 @@ def main() -> None:
                 "(the search without a criterion stops there); spread = RMS of the seeds' mean scored cycles around "
                 "their mean, change = RMS of that mean against the reference cycle (deg; cm for pelvis_ty)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-        "command": f"python benchmarks/seeds.py --scenario {args.scenario} --seeds {args.seeds}",
+        "command": " ".join([f"python benchmarks/seeds.py --scenario {args.scenario} --seeds {args.seeds}",
+                             *(f"--set {kv}" for kv in args.set), *([f"--tag {args.tag}"] if args.tag else [])]),
         "wall_s_this_invocation": round(wall, 1),
         "search_wall_s_total": round(sum(s["search_wall_s"] for s in after["seeds"]), 1),
         "search_wall_s_to_first_feasible_total": round(sum(s["search_wall_s"] or 0.0 for s in before["seeds"]), 1),
@@ -78,9 +82,11 @@ def main() -> None:
         "before": _check(before, names),
         "after": _check(after, names),
     }
-    out = RESULTS / f"seeds_{args.scenario}.json"
+    out = RESULTS / f"seeds_{args.scenario}{'_' + args.tag if args.tag else ''}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1) + "\n")
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=1) + "\n")
+    tmp.replace(out)
     print(json.dumps({k: result[k] for k in ("search_wall_s_total", "search_wall_s_to_first_feasible_total")}))
     for k in ("before", "after"):
         rows = result[k]["coordinates"].items()
