@@ -69,8 +69,10 @@ def _secondary_run(tmp_path, name, *edits):
 
 
 def test_the_search_goes_on_after_the_first_feasible_candidate_and_says_why_it_stopped(tmp_path):
-    run = _secondary_run(tmp_path, "ranked", "objective.secondary.preserve=1", "search.max_generations=12",
-                         "search.patience=3")
+    # converged: no improvement of at least half the criterion in 3 generations (a rule that any
+    # policy's search meets well within the budget)
+    run = _secondary_run(tmp_path, "ranked", "objective.secondary.preserve=1", "search.max_generations=20",
+                         "search.patience=3", "search.min_improvement=0.5")
     st = run.search(SerialExecutor(), progress=False)
     pred = run.finish(st)
     assert pred["reproduced"] and pred["objective"] == 0.0 and pred["fitness"] < 0.0
