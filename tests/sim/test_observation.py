@@ -28,13 +28,14 @@ def observation_numpy(d: mujoco.MjData, ref_q, phase, ref_pelvis):
 
 @pytest.mark.parametrize("start_phase", [0.0, 0.6])
 def test_observation_matches_numpy(library, start_phase):
-    """Against an MjData stepped alongside by mj_step with the same servo targets: the same
-    states to the bit, and the observation of each from the numpy formula."""
+    """Against an MjData stepped alongside by mj_step with the same servo targets (each correction
+    ramped over its interval from the last one): the same states to the bit, and the observation of
+    each from the numpy formula."""
     sim, policy = Simulator(), shipped_policy()
     sim.start(library[2], start_phase=start_phase, max_seconds=5.0)
     d = copy.deepcopy(sim.data)  # the start state, as the run's reset left it
     mujoco.mj_forward(sim.model, d)
-    checked = 0
+    checked, held = 0, np.zeros(23)
     while not sim.exhausted and checked < 150:
         i = sim.steps
         o = sim.observe()
@@ -44,8 +45,9 @@ def test_observation_matches_numpy(library, start_phase):
         correction = 0.5 * np.clip(policy(o), -1, 1)
         sim.advance(correction)
         for k in range(16):
-            d.ctrl[:] = sim.targets[i + k] + correction
+            d.ctrl[:] = sim.targets[i + k] + correction + (15 - k) / 16 * (held - correction)
             mujoco.mj_step(sim.model, d)
+        held = correction
         np.testing.assert_array_equal(sim.qpos_log[sim.steps - 1], d.qpos)
         checked += 1
     assert checked == 150 and not sim.failure  # a walk, so the states are varied (turns, swings)
