@@ -46,8 +46,9 @@ SETTINGS = ((0.025, 1.5, 0.9, 0.95, 0.001, False), (0.025, 1.0, 0.9, 0.95, 0.001
 
 
 def _worst(rows: list[dict], key: str, pick) -> float | None:
+    """The worst walk's value of ``key`` (``pick``: min or max); a range's low or high end."""
     vals = [r["realism"]["worst"][key] for r in rows if key in r["realism"].get("worst", {})]
-    vals = [v[0] if isinstance(v, list) and pick is min else v[-1] if isinstance(v, list) else v for v in vals]
+    vals = [(v[0] if pick is min else v[1]) if isinstance(v, list) else v for v in vals]
     return round(pick(vals), 3) if vals else None
 
 

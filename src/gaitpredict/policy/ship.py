@@ -40,7 +40,8 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 #: Settings added after some stages were trained, with the value those stages ran with.
 ADDED_LATER = {"env.sim.correction_ramp": False, "env.sim.model.foot_solimp_dmin": 0.9,
-               "env.sim.model.foot_solimp_dmax": 0.95}
+               "env.sim.model.foot_solimp_dmax": 0.95, "env.sim.model.foot_solref_s": 0.01,
+               "env.sim.model.foot_dampratio": 1.0, "env.sim.model.foot_solimp_width_m": 0.001}
 
 
 def train_command(run_dir: Path, cfg: dict, samples: int) -> str:

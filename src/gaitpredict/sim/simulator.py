@@ -59,6 +59,7 @@ class Simulator:
         self._held = np.zeros(self.model.nu)
         sub = cfg.control_substeps
         self._ramp_rest = (sub - 1 - np.arange(sub))[:, None] / sub if cfg.correction_ramp else None
+        self._step_left, self._ramp_block = np.empty(self.model.nu), np.empty((sub, self.model.nu))
         self._ids = np.array([self.row], np.int32)
         # Views of this simulation's row of the batch, read every control interval (a property
         # access costs more than the arithmetic): pose and velocities (its state), and what MuJoCo
@@ -257,8 +258,10 @@ class Simulator:
         if i0 + sub > self._targets_ready:
             self._extend_targets(i0 + sub)
         np.add(self.targets[i0:i0 + sub], correction, out=out)
-        if self._ramp_rest is not None:
-            out += self._ramp_rest * (self._held - correction)
+        if self._ramp_rest is not None:  # in place: this runs every control interval
+            np.subtract(self._held, correction, out=self._step_left)
+            np.multiply(self._ramp_rest, self._step_left, out=self._ramp_block)
+            out += self._ramp_block
             self._held[:] = correction
         return True
 
