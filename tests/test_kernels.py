@@ -241,6 +241,67 @@ def test_walks_are_the_same_without_compiled_kernels(tmp_path):
         assert a.summary() == b.summary()
 
 
+def _boxes_on_a_floor(memory: str):
+    """Ten free boxes falling onto a plane and two motor-driven pendulums, in an arena of
+    ``memory``, and their MjData."""
+    import mujoco
+
+    boxes = "".join(f'<body pos="{i * 0.05} 0 .03"><freejoint/><geom type="box" size=".02 .02 .02"/></body>'
+                    for i in range(10))
+    arms = "".join(f'<body pos="{i} 1 1"><joint name="j{i}"/><geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>'
+                   f'</body>' for i in range(2))
+    m = mujoco.MjModel.from_xml_string(
+        f'<mujoco><size memory="{memory}"/><worldbody><geom type="plane" size="5 5 .1"/>{boxes}{arms}</worldbody>'
+        '<actuator><motor joint="j0"/><motor joint="j1"/></actuator></mujoco>')
+    d = mujoco.MjData(m)
+    d.qvel[2] = -0.5
+    return m, d
+
+
+@pytest.mark.skipif(kernels.step_interval is None, reason="the compiled stepper is not built or bound")
+@pytest.mark.parametrize("ramp", [False, True])
+def test_compiled_stepping_is_mj_step_and_returns_mujoco_errors(ramp):
+    """The compiled interval stepper gives the bits of ``Simulator.controls``' targets (ramped or
+    held) and mj_step in a loop, and holds the new correction; a correction that is not finite
+    steps nothing; a MuJoCo error inside it (an arena too small for the contacts) comes back as a
+    RuntimeError with MuJoCo's message and the process goes on; logs of the wrong size are refused."""
+    import mujoco
+
+    full, sub = int(mujoco.mjtState.mjSTATE_FULLPHYSICS), 40
+    m, d = _boxes_on_a_floor("1M")
+    ref = mujoco.MjData(m)
+    mujoco.mj_copyData(ref, m, d)
+    nx, rng = mujoco.mj_stateSize(m, full), np.random.default_rng(0)
+    targets, correction, held = rng.normal(size=(sub, 2)), rng.normal(size=2), rng.normal(size=2)
+    rest = (sub - 1 - np.arange(sub)) / sub if ramp else None
+    expected_ctrl = targets + correction
+    if ramp:
+        expected_ctrl += rest[:, None] * (held - correction)
+    state, sens, held_before = np.empty((sub, nx)), np.empty((sub, 0)), held.copy()
+    args = (m._address, d._address, d.ctrl, d.sensordata)
+    assert kernels.step_interval(*args, targets, correction, held, rest, state, sens, full) is True
+    expected = np.empty(nx)
+    for row, c in zip(state, expected_ctrl):
+        ref.ctrl[:] = c
+        mujoco.mj_step(m, ref)
+        mujoco.mj_getState(m, ref, expected, full)
+        same_bits(row, expected)
+    assert ref.ncon > 0
+    same_bits(held, correction if ramp else held_before)
+    before = state.copy()
+    assert kernels.step_interval(*args, targets, np.array([np.nan, 0.0]), held, rest, state, sens, full) is False
+    same_bits(state, before)
+    with pytest.raises(ValueError, match="whole steps"):
+        kernels.step_interval(*args, targets, correction, held, rest, np.empty(nx + 1), sens, full)
+    small, ds = _boxes_on_a_floor("16K")
+    with pytest.raises(RuntimeError, match="MuJoCo: mj_stackAlloc: out of memory"):
+        kernels.step_interval(small._address, ds._address, ds.ctrl, ds.sensordata, targets, correction, held, rest,
+                              state, sens, full)
+    mujoco.mj_resetData(m, d)
+    assert kernels.step_interval(*args, targets[:1], correction, held, rest[:1] if ramp else None, state[:1],
+                                 sens[:1], full)
+
+
 def test_cli_without_compiled_kernels(tmp_path):
     out = _python("from gaitpredict.cli import main; raise SystemExit(main(['curves', 'presets']))", compiled=False,
                   cwd=tmp_path)

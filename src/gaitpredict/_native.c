@@ -13,7 +13,11 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <dlfcn.h>
 #include <math.h>
+#include <setjmp.h>
+#include <stdint.h>
+#include <stdio.h>
 #include <string.h>
 
 #define NJ 23 /* actuated joints */
@@ -508,6 +512,120 @@ static PyObject *layout(PyObject *self, PyObject *args) {
     return t;
 }
 
+
+/* Physics steps of one control interval on one MjData, called straight into MuJoCo's library (the
+ * one the mujoco package loaded, bound by bind_mujoco): per step the servo targets into d->ctrl
+ * (Simulator.controls: the reference target plus the correction, ramped from the held one when
+ * rest is given, in numpy's order of operations), mj_step, then the full physics state and the
+ * sensors into the logs. A correction that is not finite steps nothing and returns False. The same calls as
+ * mujoco.rollout makes (so the same bits), without its per-call setup, which costs more than the
+ * 16 steps' own arithmetic. A MuJoCo error inside mj_step comes back here through MuJoCo's
+ * thread-local log handler and a longjmp (as the mujoco package's own bindings catch it) and is
+ * raised as a RuntimeError; the MjData is then left as MuJoCo's error found it. */
+typedef struct {  /* MuJoCo's mjLogMessage (mjtype.h), as far as the handler reads it */
+    int level, topic;
+    char subject[1024];
+} log_message_t;
+typedef void (*log_handler_t)(const log_message_t *);
+static void (*mj_step_fn)(const void *, void *);
+static void (*mj_getState_fn)(const void *, const void *, double *, int);
+static int (*mj_stateSize_fn)(const void *, int);
+static log_handler_t (*set_tls_log_handler_fn)(log_handler_t);
+static _Thread_local jmp_buf step_error_jmp;
+static _Thread_local char step_error_msg[1024];
+static _Thread_local log_handler_t step_forward;
+#define MJ_LOG_ERROR 3 /* mjLOG_ERROR */
+
+static void step_log_handler(const log_message_t *msg) {
+    if (msg->level != MJ_LOG_ERROR) {
+        if (step_forward) step_forward(msg);
+        return;
+    }
+    snprintf(step_error_msg, sizeof step_error_msg, "%s", msg->subject);
+    longjmp(step_error_jmp, 1);
+}
+
+static PyObject *bind_mujoco(PyObject *self, PyObject *args) {
+    const char *path;
+    if (!PyArg_ParseTuple(args, "s", &path)) return NULL;
+    void *lib = dlopen(path, RTLD_NOW | RTLD_NOLOAD); /* only the library already loaded */
+    if (!lib) return PyErr_Format(PyExc_OSError, "%s: not loaded (%s)", path, dlerror());
+    *(void **)&mj_step_fn = dlsym(lib, "mj_step");
+    *(void **)&mj_getState_fn = dlsym(lib, "mj_getState");
+    *(void **)&mj_stateSize_fn = dlsym(lib, "mj_stateSize");
+    *(void **)&set_tls_log_handler_fn = dlsym(lib, "_mjPRIVATE_setTlsLogHandler");
+    if (!mj_step_fn || !mj_getState_fn || !mj_stateSize_fn || !set_tls_log_handler_fn) {
+        mj_step_fn = NULL;
+        return PyErr_Format(PyExc_OSError, "%s: mj_step, mj_getState, mj_stateSize or the thread-local log handler "
+                            "not found", path);
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *step_interval(PyObject *self, PyObject *args) {
+    unsigned long long m_addr, d_addr;
+    PyObject *o_ctrl, *o_sensordata, *o_targets, *o_corr, *o_held, *o_rest, *o_state, *o_sens;
+    int sig;
+    if (!PyArg_ParseTuple(args, "KKOOOOOOOOi", &m_addr, &d_addr, &o_ctrl, &o_sensordata, &o_targets, &o_corr, &o_held,
+                          &o_rest, &o_state, &o_sens, &sig))
+        return NULL;
+    if (!mj_step_fn) return PyErr_Format(PyExc_RuntimeError, "step_interval: MuJoCo not bound (bind_mujoco)");
+    buf_t b[8] = {0};
+    int ramp = o_rest != Py_None;
+    if (borrow(o_ctrl, &b[0], "d", -1, 1, "ctrl") || borrow(o_sensordata, &b[1], "d", -1, 0, "sensordata") ||
+        borrow(o_targets, &b[2], "d", -1, 0, "targets") || borrow(o_state, &b[3], "d", -1, 1, "state") ||
+        borrow(o_sens, &b[4], "d", -1, 1, "sens") || borrow(o_corr, &b[5], "d", b[0].view.len / 8, 0, "correction") ||
+        borrow(o_held, &b[6], "d", b[0].view.len / 8, 1, "held")) {
+        release(b, 7);
+        return NULL;
+    }
+    const void *m = (const void *)(uintptr_t)m_addr;
+    void *d = (void *)(uintptr_t)d_addr;
+    Py_ssize_t nu = b[0].view.len / 8, ns = b[1].view.len / 8, nx = mj_stateSize_fn(m, sig);
+    Py_ssize_t sub = nx ? b[3].view.len / 8 / nx : 0;
+    if (!sub || nx * sub * 8 != b[3].view.len || sub * nu * 8 != b[2].view.len || sub * ns * 8 != b[4].view.len) {
+        release(b, 7);
+        return PyErr_Format(PyExc_ValueError, "step_interval: a state log of whole steps (%zd values each), and "
+                            "targets and a sensor log of as many steps expected", nx);
+    }
+    if (ramp && borrow(o_rest, &b[7], "d", sub, 0, "rest")) {
+        release(b, 8);
+        return NULL;
+    }
+    const double *corr = b[5].view.buf, *rest = ramp ? b[7].view.buf : NULL;
+    double *held = b[6].view.buf, sum = 0.0;
+    for (Py_ssize_t j = 0; j < nu; j++) sum += corr[j];
+    if (!isfinite(sum)) {
+        release(b, 8);
+        Py_RETURN_FALSE;
+    }
+    double *ctrl = b[0].view.buf, *state = b[3].view.buf, *sens = b[4].view.buf;
+    const double *sensordata = b[1].view.buf, *targets = b[2].view.buf;
+    int failed = 0;
+    Py_BEGIN_ALLOW_THREADS
+    step_forward = set_tls_log_handler_fn(step_log_handler);
+    if (setjmp(step_error_jmp) == 0) {
+        for (Py_ssize_t s = 0; s < sub; s++) {
+            const double *t = targets + s * nu;
+            if (ramp)
+                for (Py_ssize_t j = 0; j < nu; j++) ctrl[j] = (t[j] + corr[j]) + rest[s] * (held[j] - corr[j]);
+            else
+                for (Py_ssize_t j = 0; j < nu; j++) ctrl[j] = t[j] + corr[j];
+            mj_step_fn(m, d);
+            mj_getState_fn(m, d, state + s * nx, sig);
+            memcpy(sens + s * ns, sensordata, ns * sizeof(double));
+        }
+    } else {
+        failed = 1;
+    }
+    set_tls_log_handler_fn(step_forward);
+    Py_END_ALLOW_THREADS
+    if (ramp) memcpy(held, corr, nu * sizeof(double));
+    release(b, 8);
+    if (failed) return PyErr_Format(PyExc_RuntimeError, "MuJoCo: %s", step_error_msg);
+    Py_RETURN_TRUE;
+}
+
 static PyMethodDef methods[] = {
     {"configure", configure, METH_VARARGS, "Set the observation and sensor offsets (gaitpredict.sim.layout)."},
     {"layout", layout, METH_NOARGS, "The offsets in use."},
@@ -518,6 +636,8 @@ static PyMethodDef methods[] = {
     {"quiet_intervals", quiet_intervals, METH_VARARGS, "Which simulations' last interval has no gait event to look at."},
     {"scan_block", scan_block, METH_VARARGS, "Foot contact changes in a block of control intervals, and whether "
                                               "anything else may have happened."},
+    {"bind_mujoco", bind_mujoco, METH_VARARGS, "Bind mj_step and mj_getState of MuJoCo's library (its path)."},
+    {"step_interval", step_interval, METH_VARARGS, "Physics steps of one control interval on an MjData, logged."},
     {NULL, NULL, 0, NULL},
 };
 

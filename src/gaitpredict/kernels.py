@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -244,7 +245,26 @@ def _load_compiled():
     return _native
 
 
+def _bind_stepping(native) -> object | None:
+    """The compiled interval stepper, bound to the MuJoCo library the mujoco package loaded; None
+    (``physics.OwnData`` then steps with ``mujoco.rollout``, the same bits) where it cannot bind."""
+    import mujoco
+
+    if native is None:
+        return None
+    for lib in sorted(Path(mujoco.__file__).parent.glob("libmujoco.so*")):
+        try:
+            native.bind_mujoco(str(lib))
+            return native.step_interval
+        except OSError:
+            continue
+    return None
+
+
 #: The compiled module when it is in use, else None.
 compiled = _load_compiled()
+#: ``step_interval(model_address, data_address, ctrl, sensordata, controls, state, sens, sig)``:
+#: one control interval of physics steps on an MjData (_native.c); None where not compiled.
+step_interval = _bind_stepping(compiled)
 if compiled is not None:
     hermite, mlp, observation, observation_rows, quiet_intervals, scan_block = (getattr(compiled, k) for k in _NAMES)

@@ -20,7 +20,7 @@ CONDITION_FIELDS = ("jnt_range", "jnt_solref", "actuator_forcerange", "body_mass
 
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+_CTRL, _FULL = int(mujoco.mjtState.mjSTATE_CTRL), int(FULLPHYSICS)
 
 
 class Physics:
@@ -31,6 +31,8 @@ class Physics:
     torque limits and masses (its condition, the brace)."""
 
     n: int
+    #: Set where ``step_targets`` runs a lone simulation's interval in compiled code.
+    stepper = None
 
     def buffers(self, n: int, sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Controls, state and sensor logs of one interval of ``n`` simulations (kept for reuse)."""
@@ -56,9 +58,10 @@ class Physics:
 
 
 class OwnData(Physics):
-    """One simulator's physics on its own MjData and model: each interval one ``mujoco.rollout``
-    from the state logged after the previous one and the solver's warm start (the same bits as
-    mj_step in a loop)."""
+    """One simulator's physics on its own MjData and model: each interval its controls and 16
+    mj_step calls on the MjData in compiled code (``step_targets``), or where that is not built one
+    ``mujoco.rollout`` from the state logged after the previous one and the solver's warm start
+    (the same bits as mj_step in a loop; both tested)."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData):
         self.n, self.model, self.data = 1, model, data
@@ -70,10 +73,24 @@ class OwnData(Physics):
             x[None] for x in (data.qpos, data.qvel, data.xmat, data.xpos, data.subtree_com, data.actuator_force))
         for k in CONDITION_FIELDS:  # the model's own
             setattr(self, k, getattr(model, k)[None])
+        #: What the compiled stepper works on (``step_targets``); None where it is not built: then
+        #: ``rollout`` (``mujoco.rollout`` from ``_state`` each interval).
+        self.stepper = None if kernels.step_interval is None else (model._address, data._address, data.ctrl,
+                                                                   data.sensordata)
 
     def load(self, i: int, data: mujoco.MjData) -> None:
         mujoco.mj_forward(self.model, self.data)
         mujoco.mj_getState(self.model, self.data, self._state[0], FULLPHYSICS)
+
+    def step_targets(self, targets, correction, held, rest, state, sensordata) -> bool:
+        """One control interval of ``Simulator.controls``' servo targets (``targets`` of its steps
+        plus ``correction``, ramped from ``held`` by ``rest`` unless None; ``held`` then becomes
+        ``correction``) in compiled code, logged into ``state`` and ``sensordata``; False when the
+        correction is not finite or MuJoCo raised an error. Only where ``stepper`` is set."""
+        try:
+            return kernels.step_interval(*self.stepper, targets, correction, held, rest, state, sensordata, _FULL)
+        except RuntimeError:  # a MuJoCo error in mj_step: nothing more to step
+            return False
 
     def rollout(self, ids, control, state, sensordata) -> int:
         self._warm[0] = self._warmstart

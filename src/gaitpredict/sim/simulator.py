@@ -59,6 +59,7 @@ class Simulator:
         self._held = np.zeros(self.model.nu)
         sub = cfg.control_substeps
         self._ramp_rest = (sub - 1 - np.arange(sub))[:, None] / sub if cfg.correction_ramp else None
+        self._ramp_steps = None if self._ramp_rest is None else self._ramp_rest[:, 0].copy()  # the same, flat
         self._step_left, self._ramp_block = np.empty(self.model.nu), np.empty((sub, self.model.nu))
         self._ids = np.array([self.row], np.int32)
         # Views of this simulation's row of the batch, read every control interval (a property
@@ -239,11 +240,17 @@ class Simulator:
     def _step(self, correction: np.ndarray) -> bool:
         """Physics of one control interval (no events); False (nothing stepped) when the correction
         is not finite or MuJoCo raised an error."""
-        if not self.controls(correction, self._block[0]):
-            return False
-        k = self.steps // self.cfg.control_substeps
-        # the rollout logs straight into this run's arrays
-        if self.physics.rollout(self._ids, self._block, self._state_blocks[k], self._sens_blocks[k]):
+        i0, sub = self.steps, self.cfg.control_substeps
+        k = i0 // sub
+        # the physics logs straight into this run's arrays
+        if self.physics.stepper is not None:  # controls and physics in one compiled call
+            if i0 + sub > self._targets_ready:
+                self._extend_targets(i0 + sub)
+            if not self.physics.step_targets(self.targets[i0:i0 + sub], correction, self._held, self._ramp_steps,
+                                             self._state_blocks[k, 0], self._sens_blocks[k, 0]):
+                return False
+        elif not self.controls(correction, self._block[0]) or \
+                self.physics.rollout(self._ids, self._block, self._state_blocks[k], self._sens_blocks[k]):
             return False
         self._stepped(k)
         return True
