@@ -61,6 +61,25 @@ def test_preserve_is_a_secondary_term_only():
         O.ObjectiveConfig(secondary=(O.Term("heading", 1.0),))
 
 
+def test_change_is_the_rms_move_from_the_start_in_display_units():
+    from gaitpredict.predict import evaluate as E
+
+    scenario = compile_scenario(files.load("knee_brace")[0]).scenario
+    ctx = E.Context(scenario)
+    start = E.start_vector(scenario)
+    assert np.array_equal(ctx.moved(start), np.zeros_like(start))  # the start is no change
+    labels = scenario.space.labels()
+    vec = start.copy()
+    vec[labels.index("lumbar_bending[2]")] += 4.0  # deg
+    vec[labels.index("pelvis_ty[0]")] += 0.03  # m: 3 cm
+    moved = ctx.moved(vec)
+    assert O.change(None, moved=moved) == pytest.approx(np.sqrt((4.0 ** 2 + 3.0 ** 2) / len(vec)), rel=1e-12)
+    assert O.change(None, moved=None) == 0.0
+    cfg = O.ObjectiveConfig(secondary=(O.Term("change", 2.0),))
+    total, terms = O.secondary(None, cfg, reference=None, moved=moved)
+    assert total == pytest.approx(2.0 * terms["change"], rel=1e-12)
+
+
 def _secondary_run(tmp_path, name, *edits):
     # an ankle-foot orthosis over 3 cycles, not asked to walk straight: its start already walks
     scenario = files.load("afo_right", ["cycles=3", "scored_cycles=2", "objective.heading.weight=0", "search.popsize=4",

@@ -66,6 +66,16 @@ class ModificationSpace:
                 hi.append(self.max_phase_shift)
         return np.array(lo), np.array(hi)
 
+    def display_units(self) -> np.ndarray:
+        """Per vector entry, what turns it into deg for angles, cm for translations and % of the
+        cycle for phase shifts (the units ``change`` reports)."""
+        out = []
+        for c in self.coordinates:
+            out += [100.0 if c.name in C.TRANSLATIONS else 1.0] * self.n_control
+            if self.phase_shift:
+                out.append(100.0)
+        return np.array(out)
+
     def control_slice(self, name: str) -> slice:
         """Where coordinate ``name``'s control-value offsets sit in a vector."""
         names = [c.name for c in self.coordinates]

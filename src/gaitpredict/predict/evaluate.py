@@ -169,6 +169,11 @@ class Context:
         self.space = cfg.space
         #: The person's own reference cycle (before any device clips it): what ``preserve`` compares with.
         self.reference_cycle = reference_cycle(load_reference(cfg.reference, cfg.sim.model.subject))
+        self._start, self._units = start_vector(cfg), cfg.space.display_units()
+
+    def moved(self, vector: np.ndarray) -> np.ndarray:
+        """How far ``vector`` moved each parameter from the search's start (``objective.change``'s units)."""
+        return (np.asarray(vector, dtype=float) - self._start) * self._units
 
     def simulate(self, vector: np.ndarray, phase_offset: float = 0.0) -> Rollout:
         curves = self.space.apply(self.reference, vector)
@@ -187,14 +192,15 @@ class ContextSetup:
         return Context(self.cfg)
 
 
-def summarise(r: Rollout, cfg: ScenarioConfig, reference: np.ndarray) -> dict:
+def summarise(r: Rollout, cfg: ScenarioConfig, reference: np.ndarray, moved: np.ndarray | None = None) -> dict:
     """The objective and its terms; the secondary criterion and its terms (on a feasible walk, else
     None and {}); the walk; each constraint's measure (mean over the scored cycles) and whether all
-    hold (a cycle completed and every constraint term 0). ``reference``: ``Context.reference_cycle``."""
+    hold (a cycle completed and every constraint term 0). ``reference``: ``Context.reference_cycle``;
+    ``moved``: ``Context.moved`` of the candidate."""
     total, terms = O.score(r, cfg.objective)
     keys = [t.key for t in cfg.objective.constraints]
-    second, second_terms = O.secondary(r, cfg.objective, reference) if total == 0.0 and cfg.objective.secondary else (
-        None, {})
+    second, second_terms = (O.secondary(r, cfg.objective, reference, moved)
+                            if total == 0.0 and cfg.objective.secondary else (None, {}))
     return {"objective": total, "terms": terms, "secondary": second, "secondary_terms": second_terms,
             "cycles": r.cycles_completed, "success": bool(r.success),
             "failure": r.failure, "failure_time_s": float(r.failure_time_s),
@@ -217,7 +223,7 @@ def evaluate_task(ctx: Context, task: tuple) -> dict:
                 "terms": {}, "secondary": None, "secondary_terms": {}, "cycles": 0, "success": False,
                 "failure": f"diverged ({exc})", "failure_time_s": 0.0,
                 "constraints": {t.key: None for t in cfg.objective.constraints}, "constraints_met": False}
-    out = summarise(r, cfg, ctx.reference_cycle)
+    out = summarise(r, cfg, ctx.reference_cycle, ctx.moved(vector))
     if keep is not None:
         from gaitpredict.predict.compensation import cycle_coordinates
 

@@ -161,13 +161,25 @@ def effort(r: Rollout) -> float:
     return float(r.torque_sq_sum_nm2_s / max(distance, 0.1) / 1000.0)
 
 
+def change(r: Rollout, *, moved: np.ndarray | None = None) -> float:
+    """RMS over the search's parameters of how far the candidate moved each from where the search
+    started (deg for angles, cm for translations, % of the cycle for phase shifts): the smallest
+    change to the person's curves that does it. Parameters the walk does not feel cost here, so
+    searches with different seeds stop drifting apart along them. 0 without parameters."""
+    if moved is None or not len(moved):
+        return 0.0
+    return float(np.sqrt(np.mean(np.square(moved))))
+
+
 TERMS = {"failure": failure, "constraint": constraint, "heading": heading, "speed": speed, "flight": flight,
-         "grf_peak": grf_peak, "onsets": onsets, "grf_symmetry": grf_symmetry, "effort": effort, "preserve": preserve}
+         "grf_peak": grf_peak, "onsets": onsets, "grf_symmetry": grf_symmetry, "effort": effort, "preserve": preserve,
+         "change": change}
 #: The terms of the secondary criterion (``ObjectiveConfig.secondary``); ``preserve`` is only one.
-SECONDARY = ("preserve", "effort")
+SECONDARY = ("preserve", "effort", "change")
 #: Parameters every term gets from the objective (the walk's and the scored cycles; the reference
-#: cycle and the constrained coordinates, which ``preserve`` leaves out), not from its own.
-FROM_OBJECTIVE = ("cycles", "last", "reference", "exclude")
+#: cycle and the constrained coordinates, which ``preserve`` leaves out; how far the candidate moved
+#: each parameter, for ``change``), not from its own.
+FROM_OBJECTIVE = ("cycles", "last", "reference", "exclude", "moved")
 #: Parameters that hold names, not numbers.
 _TEXT = {"coordinate": C.COORDINATES, "measure": MEASURES, "bound": ("at_most", "at_least")}
 
@@ -256,10 +268,12 @@ class ObjectiveConfig:
         return tuple(t for t in self.terms if t.name == "constraint")
 
 
-def evaluate_term(r: Rollout, term: Term, cfg: ObjectiveConfig, reference: np.ndarray | None = None) -> float:
+def evaluate_term(r: Rollout, term: Term, cfg: ObjectiveConfig, reference: np.ndarray | None = None,
+                  moved: np.ndarray | None = None) -> float:
     fn = TERMS[term.name]
     accepted = inspect.signature(fn).parameters
-    given = {"cycles": cfg.cycles, "last": cfg.scored_cycles, "reference": reference, "exclude": cfg.constrained}
+    given = {"cycles": cfg.cycles, "last": cfg.scored_cycles, "reference": reference, "exclude": cfg.constrained,
+             "moved": moved}
     return fn(r, **{k: v for k, v in given.items() if k in accepted}, **dict(term.params))
 
 
@@ -270,10 +284,12 @@ def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:
     return total, values
 
 
-def secondary(r: Rollout, cfg: ObjectiveConfig, reference: np.ndarray) -> tuple[float, dict[str, float]]:
+def secondary(r: Rollout, cfg: ObjectiveConfig, reference: np.ndarray,
+              moved: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
     """The secondary criterion and each of its terms' unweighted values; ``reference``: the
-    person's reference cycle (101 x 29, ``compensation.reference_cycle``)."""
-    values = {t.key: evaluate_term(r, t, cfg, reference) for t in cfg.secondary}
+    person's reference cycle (101 x 29, ``compensation.reference_cycle``); ``moved``: how far the
+    candidate moved each search parameter from the start (``change``'s units)."""
+    values = {t.key: evaluate_term(r, t, cfg, reference, moved) for t in cfg.secondary}
     return float(sum(t.weight * values[t.key] for t in cfg.secondary if t.weight)), values
 
 

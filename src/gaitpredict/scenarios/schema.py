@@ -86,17 +86,19 @@ class GrfSymmetry:
     tolerance_pct: float = 5.0
 
 
-@checked(preserve=NON_NEGATIVE, effort=NON_NEGATIVE)
+@checked(preserve=NON_NEGATIVE, effort=NON_NEGATIVE, change=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Secondary:
     """Which feasible gait is the prediction (objective 0: it walks and meets every constraint): the
     weights of the secondary criterion's terms (all 0: the first feasible candidate, as in the paper).
     ``preserve``: RMS (deg) of the mean scored cycle against the reference cycle over the angles no
     constraint holds; ``effort``: squared joint torques integrated over time per metre walked
-    (thousands of N^2 m^2 s / m)."""
+    (thousands of N^2 m^2 s / m); ``change``: RMS of the search's parameters' moves from its start
+    (deg; cm for translations)."""
 
     preserve: float = 0.0
     effort: float = 0.0
+    change: float = 0.0
 
 
 @checked(weight=NON_NEGATIVE, tolerance_pct=NON_NEGATIVE, threshold_n=POSITIVE)
