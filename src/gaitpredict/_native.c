@@ -521,7 +521,8 @@ static PyObject *layout(PyObject *self, PyObject *args) {
  * mujoco.rollout makes (so the same bits), without its per-call setup, which costs more than the
  * 16 steps' own arithmetic. A MuJoCo error inside mj_step comes back here through MuJoCo's
  * thread-local log handler and a longjmp (as the mujoco package's own bindings catch it) and is
- * raised as a RuntimeError; the MjData is then left as MuJoCo's error found it. */
+ * raised as a RuntimeError; the MjData is then left as MuJoCo's error found it. Warnings and other
+ * messages go on to the handler that had them before. */
 typedef struct {  /* MuJoCo's mjLogMessage (mjtype.h), as far as the handler reads it */
     int level, topic;
     char subject[1024];
@@ -531,6 +532,7 @@ static void (*mj_step_fn)(const void *, void *);
 static void (*mj_getState_fn)(const void *, const void *, double *, int);
 static int (*mj_stateSize_fn)(const void *, int);
 static log_handler_t (*set_tls_log_handler_fn)(log_handler_t);
+static log_handler_t (*global_log_handler_fn)(void);
 static _Thread_local jmp_buf step_error_jmp;
 static _Thread_local char step_error_msg[1024];
 static _Thread_local log_handler_t step_forward;
@@ -554,7 +556,8 @@ static PyObject *bind_mujoco(PyObject *self, PyObject *args) {
     *(void **)&mj_getState_fn = dlsym(lib, "mj_getState");
     *(void **)&mj_stateSize_fn = dlsym(lib, "mj_stateSize");
     *(void **)&set_tls_log_handler_fn = dlsym(lib, "_mjPRIVATE_setTlsLogHandler");
-    if (!mj_step_fn || !mj_getState_fn || !mj_stateSize_fn || !set_tls_log_handler_fn) {
+    *(void **)&global_log_handler_fn = dlsym(lib, "_mjPRIVATE_getGlobalLogHandler");
+    if (!mj_step_fn || !mj_getState_fn || !mj_stateSize_fn || !set_tls_log_handler_fn || !global_log_handler_fn) {
         mj_step_fn = NULL;
         return PyErr_Format(PyExc_OSError, "%s: mj_step, mj_getState, mj_stateSize or the thread-local log handler "
                             "not found", path);
@@ -603,7 +606,8 @@ static PyObject *step_interval(PyObject *self, PyObject *args) {
     const double *sensordata = b[1].view.buf, *targets = b[2].view.buf;
     int failed = 0;
     Py_BEGIN_ALLOW_THREADS
-    step_forward = set_tls_log_handler_fn(step_log_handler);
+    log_handler_t previous = set_tls_log_handler_fn(step_log_handler);
+    step_forward = previous ? previous : global_log_handler_fn(); /* warnings go where they went */
     if (setjmp(step_error_jmp) == 0) {
         for (Py_ssize_t s = 0; s < sub; s++) {
             const double *t = targets + s * nu;
@@ -618,7 +622,7 @@ static PyObject *step_interval(PyObject *self, PyObject *args) {
     } else {
         failed = 1;
     }
-    set_tls_log_handler_fn(step_forward);
+    set_tls_log_handler_fn(previous);
     Py_END_ALLOW_THREADS
     if (ramp) memcpy(held, corr, nu * sizeof(double));
     release(b, 8);
