@@ -1,5 +1,6 @@
 """The control interval's kernels: the policy's observation, its MLP, the curve-table
-interpolation of the targets and the first pass over a block of gait events.
+interpolation of the targets and the first pass over a block of gait events; and, compiled only,
+the interval's physics steps (``step_interval``; without it ``mujoco.rollout`` steps, the same bits).
 
 Compiled (``gaitpredict._native``, src/gaitpredict/_native.c) when the extension was built and
 ``GAITPREDICT_NO_NATIVE`` is not ``1`` when this module is imported; numpy otherwise. The numpy
@@ -263,8 +264,9 @@ def _bind_stepping(native) -> object | None:
 
 #: The compiled module when it is in use, else None.
 compiled = _load_compiled()
-#: ``step_interval(model_address, data_address, ctrl, sensordata, controls, state, sens, sig)``:
-#: one control interval of physics steps on an MjData (_native.c); None where not compiled.
+#: ``step_interval(model_address, data_address, ctrl, sensordata, targets, correction, held, rest,
+#: state, sens, sig) -> bool``: one control interval's servo targets and physics steps on an MjData
+#: (_native.c, ``physics.OwnData.step_targets``); None where not compiled or not bound.
 step_interval = _bind_stepping(compiled)
 if compiled is not None:
     hermite, mlp, observation, observation_rows, quiet_intervals, scan_block = (getattr(compiled, k) for k in _NAMES)
