@@ -258,6 +258,12 @@ def _boxes_on_a_floor(memory: str):
     return m, d
 
 
+@needs_native
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the stepper binds libmujoco.so (Linux)")
+def test_the_stepper_binds_where_the_extension_is_built():
+    assert kernels.step_interval is not None and Simulator().physics.stepper is not None
+
+
 @pytest.mark.skipif(kernels.step_interval is None, reason="the compiled stepper is not built or bound")
 @pytest.mark.parametrize("ramp", [False, True])
 def test_compiled_stepping_is_mj_step_and_returns_mujoco_errors(ramp):
