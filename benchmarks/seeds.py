@@ -1,7 +1,9 @@
 """Several seeds of one scenario, before and after the secondary criterion.
 
 Runs ``gaitpredict predict --seeds N`` on a scenario (default: the default prediction,
-``knee_brace``) with the secondary criterion ``preserve`` (weight 1), then reads the consensus of each seed's prediction ("after")
+``knee_brace``) with the several-seeds recipe (``RECIPE``: the secondary criterion ``preserve``
+(weight 1) and ``change`` (weight 0.1), a smaller initial step, a 40-generation convergence window
+and 5 minutes a seed; ``--set`` overrides any of it), then reads the consensus of each seed's prediction ("after")
 and of each seed's first feasible candidate ("before": what the search without a secondary
 criterion predicts; the searches are identical up to that candidate). Writes
 benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed spread against the predicted change,
@@ -43,13 +45,21 @@ def _check(c: dict, names: list[str]) -> dict:
             "prediction_seed": c["prediction_seed"]}
 
 
+#: The several-seeds recipe: rank the feasible gaits by how well they keep the person's pattern and
+#: how little they change the curves; start with a smaller step (0.06 of each bound's range, against
+#: the single prediction's 0.15), so that what the walk barely feels is not scattered at the start;
+#: stop on 1 % in 40 generations or at 5 minutes, so 5 seeds fit 30 minutes on 2 cores.
+RECIPE = ("objective.secondary.preserve=1", "objective.secondary.change=0.1", "search.sigma0=0.06",
+          "search.patience=40", "search.max_minutes=5")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="knee_brace")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--run-dir", default="runs/seeds-bench")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="more settings of every seed's search (e.g. search.patience=40)")
+                   help="more settings of every seed's search, after the recipe's (e.g. search.patience=20)")
     p.add_argument("--tag", default="", help="results file seeds_SCENARIO_TAG.json (default: seeds_SCENARIO.json)")
     args = p.parse_args()
     run = Path(args.run_dir)
@@ -58,23 +68,25 @@ def main() -> None:
         code = cli(["predict", "--resume", str(run), "--no-robustness", "--no-report"])
     else:
         code = cli(["predict", "--scenario", args.scenario, "--seeds", str(args.seeds), "--run-dir", str(run),
-                    "--set", "objective.secondary.preserve=1", *(x for kv in args.set for x in ("--set", kv)),
+                    *(x for kv in [*RECIPE, *args.set] for x in ("--set", kv)),
                     "--no-robustness", "--no-report"])
     if code:
         raise SystemExit(code)
     wall = time.perf_counter() - t0
+    settings = [*RECIPE, *args.set]
     after, before = consensus(run), consensus(run, choice="first_feasible")
     scenario = files.load(args.scenario)[0]
     names = [c.name for c in scenario.search.coordinates] + [n for n in CHECKED if n not in
                                                                {c.name for c in scenario.search.coordinates}]
     result = {
         "what": f"scenario {scenario.name}, {args.seeds} seeds, 15 cycles; 'after': each seed's prediction "
-                "with the secondary criterion preserve (weight 1); 'before': each seed's first feasible candidate "
+                f"with {' '.join(settings)}; 'before': each seed's first feasible candidate "
                 "(the search without a criterion stops there); spread = RMS of the seeds' mean scored cycles around "
                 "their mean, change = RMS of that mean against the reference cycle (deg; cm for pelvis_ty)",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "command": " ".join([f"python benchmarks/seeds.py --scenario {args.scenario} --seeds {args.seeds}",
                              *(f"--set {kv}" for kv in args.set), *([f"--tag {args.tag}"] if args.tag else [])]),
+        "settings": settings,
         "wall_s_this_invocation": round(wall, 1),
         "search_wall_s_total": round(sum(s["search_wall_s"] for s in after["seeds"]), 1),
         "search_wall_s_to_first_feasible_total": round(sum(s["search_wall_s"] or 0.0 for s in before["seeds"]), 1),
