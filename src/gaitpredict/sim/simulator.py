@@ -58,8 +58,8 @@ class Simulator:
         # step of an interval has still to go (``SimConfig.correction_ramp``)
         self._held = np.zeros(self.model.nu)
         sub = cfg.control_substeps
-        self._ramp_rest = (sub - 1 - np.arange(sub))[:, None] / sub if cfg.correction_ramp else None
-        self._ramp_steps = None if self._ramp_rest is None else self._ramp_rest[:, 0].copy()  # the same, flat
+        self._ramp_steps = (sub - 1 - np.arange(sub)) / sub if cfg.correction_ramp else None
+        self._ramp_rest = None if self._ramp_steps is None else self._ramp_steps[:, None]  # by step and joint
         self._step_left, self._ramp_block = np.empty(self.model.nu), np.empty((sub, self.model.nu))
         self._ids = np.array([self.row], np.int32)
         # Views of this simulation's row of the batch, read every control interval (a property
