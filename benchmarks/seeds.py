@@ -1,9 +1,9 @@
 """Several seeds of one scenario, before and after the secondary criterion.
 
 Runs ``gaitpredict predict --seeds N`` on a scenario (default: the default prediction,
-``knee_brace``) with the several-seeds recipe (``RECIPE``: the secondary criterion ``preserve``
-(weight 1) and ``change`` (weight 0.1), a smaller initial step, a 40-generation convergence window
-and 5 minutes a seed; ``--set`` overrides any of it), then reads the consensus of each seed's prediction ("after")
+``knee_brace``), which adds the several-seeds recipe (``predict.seeds.RECIPE``: the secondary
+criterion ``preserve`` (weight 1) and ``change`` (weight 0.1), a smaller initial step, a
+40-generation convergence window and 5 minutes a seed; ``--set`` overrides any of it), then reads the consensus of each seed's prediction ("after")
 and of each seed's first feasible candidate ("before": what the search without a secondary
 criterion predicts; the searches are identical up to that candidate). Writes
 benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed spread against the predicted change,
@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from gaitpredict.cli import main as cli
-from gaitpredict.predict.seeds import consensus
+from gaitpredict.predict.seeds import consensus, recipe_edits
 from gaitpredict.scenarios import files
 
 RESULTS = Path(__file__).parent / "results"
@@ -45,14 +45,6 @@ def _check(c: dict, names: list[str]) -> dict:
             "prediction_seed": c["prediction_seed"]}
 
 
-#: The several-seeds recipe: rank the feasible gaits by how well they keep the person's pattern and
-#: how little they change the curves; start with a smaller step (0.06 of each bound's range, against
-#: the single prediction's 0.15), so that what the walk barely feels is not scattered at the start;
-#: stop on 1 % in 40 generations or at 5 minutes, so 5 seeds fit 30 minutes on 2 cores.
-RECIPE = ("objective.secondary.preserve=1", "objective.secondary.change=0.1", "search.sigma0=0.06",
-          "search.patience=40", "search.max_minutes=5")
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="knee_brace")
@@ -68,12 +60,12 @@ def main() -> None:
         code = cli(["predict", "--resume", str(run), "--no-robustness", "--no-report"])
     else:
         code = cli(["predict", "--scenario", args.scenario, "--seeds", str(args.seeds), "--run-dir", str(run),
-                    *(x for kv in [*RECIPE, *args.set] for x in ("--set", kv)),
+                    *(x for kv in args.set for x in ("--set", kv)),
                     "--no-robustness", "--no-report"])
     if code:
         raise SystemExit(code)
     wall = time.perf_counter() - t0
-    settings = [*RECIPE, *args.set]
+    settings = [*recipe_edits(files.source_of(args.scenario)[1], args.set), *args.set]
     after, before = consensus(run), consensus(run, choice="first_feasible")
     scenario = files.load(args.scenario)[0]
     names = [c.name for c in scenario.search.coordinates] + [n for n in CHECKED if n not in

@@ -145,7 +145,13 @@ def test_seeds_run_independent_searches_and_their_consensus(tmp_path, capsys):
             "--set", "search.max_generations=2", "--set", "search.seed=7", "--no-robustness", "--no-report",
             "--executor", "serial"]
     assert main(argv) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
+    assert "note: --seeds sets objective.secondary.preserve=1" in captured.err
+    config = json.loads((run / "seed-7" / "config.json").read_text())
+    assert {t["name"]: t["weight"] for t in config["scenario"]["objective"]["secondary"]} == \
+        {"preserve": 1.0, "change": 0.1}
+    assert config["sigma0"] == 0.06 and config["patience"] == 40 and config["max_generations"] == 2
     listing = json.loads((run / "seeds.json").read_text())
     assert listing == {"seeds": [7, 8, 9], "dirs": ["seed-7", "seed-8", "seed-9"]}
     preds = [json.loads((run / d / "prediction.json").read_text()) for d in listing["dirs"]]
@@ -211,3 +217,23 @@ def test_seeds_out_of_range_are_refused_before_any_work(tmp_path, capsys):
 
     assert main(["predict", "--seeds", str(10**12), "--run-dir", str(tmp_path / "r")]) == 2
     assert "expected an integer in 2..1000" in capsys.readouterr().err and not (tmp_path / "r").exists()
+
+
+def test_the_several_seeds_recipe_fills_only_what_the_scenario_and_set_leave_open():
+    from gaitpredict.predict.seeds import RECIPE, recipe_edits
+    from gaitpredict.scenarios.files import source_of
+
+    everything = [f"{k}={v}" for k, v in RECIPE.items()]
+    assert recipe_edits(source_of("knee_brace")[1], []) == everything
+    # a --set wins over the recipe: that setting is left to it, the rest still comes
+    assert recipe_edits(source_of("knee_brace")[1], ["search.sigma0=0.1", " search.max_minutes = 9"]) == \
+        [e for e in everything if not e.startswith(("search.sigma0", "search.max_minutes"))]
+    # a criterion of one's own stays whole: no recipe term is mixed into it, from the file or from --set
+    own = source_of("added_mass_right_shank_2kg")[1]
+    assert "[objective.secondary]" in own
+    assert recipe_edits(own, []) == [e for e in everything if e.startswith("search.")]
+    assert recipe_edits(source_of("knee_brace")[1], ["objective.secondary.effort=1"]) == \
+        [e for e in everything if e.startswith("search.")]
+    file_search = 'name = "x"\n[search]\npatience = 7\n'
+    assert "search.patience=40" not in recipe_edits(file_search, [])
+    assert recipe_edits("not = [valid", []) == []  # the scenario's own loading reports a broken file

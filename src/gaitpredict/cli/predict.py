@@ -60,6 +60,12 @@ def cmd_predict(args) -> int:
     else:
         edits = ([f"search.{k}={v}" for k, v in R.FULL.items()] if args.full else []) + list(args.set)
         edits += [f"subject={args.subject}"] if args.subject is not None else []
+        if args.seeds is not None:  # several searches that should agree: the recipe, where nothing else is said
+            added = SD.recipe_edits(S.source_of(args.scenario or S.DEFAULT)[1], edits)
+            if added:
+                print(f"note: --seeds sets {' '.join(added)} (the several-seeds recipe, docs/prediction.md; "
+                      "--set any of them to change it)", file=sys.stderr)
+            edits = added + edits
         scenario, text = S.load(args.scenario or S.DEFAULT, edits)
         cfg = compile_scenario(scenario)
         note = resolve_policy(scenario.policy, scenario.subject)[1]
@@ -231,7 +237,8 @@ def add_commands(sub) -> None:
                    help="a built-in scenario (gaitpredict scenarios list) or a scenario file; default knee_brace")
     p.add_argument("--full", action="store_true", help="paper-scale search (longer, with IPOP restarts)")
     p.add_argument("--seeds", type=count(2, MAX_SEEDS), default=None, metavar="N",
-                   help="N independent searches (seeds s..s+N-1, each in RUN/seed-K) and their consensus")
+                   help="N independent searches (seeds s..s+N-1, each in RUN/seed-K) and their consensus, with "
+                   "the several-seeds recipe wherever the scenario and --set leave it open")
     p.add_argument("--subject", default=None, metavar="NAME", help="whose body and cycles (default: the scenario's "
                    "subject key, built-in unless it says otherwise); the scenario's reference names a cycle of it")
     p.add_argument("--resume", default=None, metavar="RUN")

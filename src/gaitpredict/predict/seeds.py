@@ -11,6 +11,7 @@ without one, by ``preserve``, measured here on every seed).
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,38 @@ PREDICTION_KEYS = ("objective", "fitness", "constraints_met", "generations", "se
 SPREAD_SHARE, SPREAD_DEG = 0.25, 1.5
 #: Smallest change every seed must show for an agreed compensation (deg; cm for translations).
 AGREED_MIN = 1.0
+#: The several-seeds recipe (docs/prediction.md), which ``predict --seeds N`` sets wherever the
+#: scenario file and ``--set`` leave it open: rank the feasible gaits by how well they keep the
+#: person's pattern (``preserve``) and how little they move the curves (``change``); start with a
+#: smaller step (0.06 of each bound's range, against the single prediction's 0.15), so that what the
+#: walk barely feels is not scattered at the start; stop on 1 % in 40 generations or at 5 minutes,
+#: so 5 seeds fit 30 minutes on 2 cores.
+RECIPE = {"objective.secondary.preserve": "1", "objective.secondary.change": "0.1", "search.sigma0": "0.06",
+          "search.patience": "40", "search.max_minutes": "5"}
+_SECONDARY = "objective.secondary."
+
+
+def recipe_edits(scenario_text: str, edits: list[str]) -> list[str]:
+    """The recipe's ``--set`` items that a scenario file (its TOML text) and the user's ``edits``
+    leave open: its secondary terms only where neither names any term (a scenario's own criterion
+    stays whole), each search setting unless either sets it."""
+    try:
+        data = tomllib.loads(scenario_text)
+    except tomllib.TOMLDecodeError:
+        return []  # the scenario's own loading says what is wrong with it
+
+    def in_file(key: str) -> bool:
+        node = data
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return False
+            node = node[part]
+        return True
+
+    given = {e.split("=", 1)[0].strip() for e in edits}
+    own_secondary = in_file(_SECONDARY.rstrip(".")) or any(k.startswith(_SECONDARY) for k in given)
+    return [f"{k}={v}" for k, v in RECIPE.items()
+            if not (own_secondary if k.startswith(_SECONDARY) else k in given or in_file(k))]
 
 
 def seed_dirs(run_dir: Path, seeds: list[int]) -> list[Path]:
