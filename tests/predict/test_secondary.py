@@ -70,7 +70,7 @@ def test_change_is_the_rms_move_from_the_start_in_display_units():
     assert np.array_equal(ctx.moved(start), np.zeros_like(start))  # the start is no change
     labels = scenario.space.labels()
     vec = start.copy()
-    vec[labels.index("lumbar_bending[2]")] += 4.0  # deg
+    vec[labels.index("lumbar_bending[2]")] -= 4.0  # deg: a move either way counts
     vec[labels.index("pelvis_ty[0]")] += 0.03  # m: 3 cm
     moved = ctx.moved(vec)
     assert O.change(None, moved=moved) == pytest.approx(np.sqrt((4.0 ** 2 + 3.0 ** 2) / len(vec)), rel=1e-12)

@@ -1,0 +1,79 @@
+"""How finely the secondary criterion can tell candidates apart: ``preserve`` around a prediction.
+
+Re-simulates a finished search's prediction, then candidates moved from it at random by a small
+share of each parameter's bound range (normal draws, ``--shares``), and writes
+benchmarks/results/criterion_noise.json: per share the ``preserve`` values (deg) and their spread,
+against what a constant offset of 1 and 2 deg on one coordinate adds to ``preserve`` at that value
+(the quadratic cost of an RMS: about d^2 / (2 n p) for n coordinates at ``preserve`` p). Where the
+second is below the first, the criterion cannot see such an offset, and searches with different
+seeds settle anywhere within it.
+
+Run: .venv/bin/python benchmarks/criterion_noise.py --run runs/seeds-bench/seed-1 [--draws 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from gaitpredict import coordinates as C
+from gaitpredict.predict import evaluate as E
+from gaitpredict.predict import objective as O
+from gaitpredict.predict.compensation import reference_cycle
+from gaitpredict.predict.run import load_config
+from gaitpredict.rundir import write_json
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--run", required=True, help="a finished search's run directory (e.g. a seed of benchmarks/seeds.py)")
+    p.add_argument("--draws", type=int, default=8)
+    p.add_argument("--shares", type=float, nargs="+", default=[0.0003, 0.001, 0.003])
+    args = p.parse_args()
+    run = Path(args.run)
+    cfg = load_config(run)
+    scenario = cfg.scenario
+    vector = np.array(E.load_json(run / "prediction.json")["vector"])
+    ctx = E.Context(scenario)
+    ref = reference_cycle(E.load_reference(scenario.reference, scenario.sim.model.subject))
+    low, high = (np.asarray(b) for b in scenario.space.bounds())
+    rng = np.random.default_rng(0)
+
+    def preserve(v: np.ndarray) -> float | None:
+        r = ctx.simulate(v)
+        if r.cycles_completed < scenario.objective.cycles:
+            return None
+        return O.preserve(r, reference=ref, exclude=scenario.objective.constrained, last=scenario.objective.scored_cycles)
+
+    at = preserve(vector)
+    rows = []
+    for share in args.shares:
+        values = [preserve(vector + share * (high - low) * rng.standard_normal(vector.size)) for _ in range(args.draws)]
+        walked = [v for v in values if v is not None]
+        rows.append({"share_of_range": share, "preserve_deg": [None if v is None else round(v, 4) for v in values],
+                     "walked": len(walked), "std_deg": round(float(np.std(walked)), 4) if len(walked) > 1 else None})
+    n = sum(1 for name in C.COORDINATES if name in C.ANGLES and name not in scenario.objective.constrained)
+    result = {
+        "what": f"preserve (deg) of the prediction in {run} ({scenario.name}) and of candidates moved from it by "
+                "share x (bound range) x N(0, 1) per parameter; the offset cost is what a constant offset on one of "
+                f"the {n} preserved angles adds to preserve there (d^2 / (2 n p))",
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "command": f"python benchmarks/criterion_noise.py --run {run} --draws {args.draws}",
+        "preserve_at_prediction_deg": round(at, 4) if at is not None else None,
+        "moved": rows,
+        "offset_cost_deg": {f"{d} deg": round(d * d / (2 * n * at), 4) for d in (1.0, 2.0)} if at else None,
+    }
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    write_json(RESULTS / "criterion_noise.json", result)
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
