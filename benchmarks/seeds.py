@@ -3,11 +3,11 @@
 Runs ``gaitpredict predict --seeds N`` on a scenario (default: the default prediction,
 ``knee_brace``), which adds the several-seeds recipe (``predict.seeds.RECIPE``: the secondary
 criterion ``preserve`` (weight 1) and ``change`` (weight 0.1), a smaller initial step, a
-40-generation convergence window and 5 minutes a seed; ``--set`` overrides any of it), then reads the consensus of each seed's prediction ("after")
-and of each seed's first feasible candidate ("before": what the search without a secondary
-criterion predicts; the searches are identical up to that candidate). Writes
-benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed spread against the predicted change,
-the issue's check (on the modification space's coordinates and the hip, knee and ankle angles:
+40-generation convergence window and 5 minutes a seed; ``--set`` overrides any of it), then reads
+the consensus of each seed's prediction ("after") and of each seed's first feasible candidate
+("before": what the search without a secondary criterion predicts; the searches are identical up
+to that candidate). Writes benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed
+spread against the predicted change, the issue's check (on the modification space's coordinates and the hip, knee and ankle angles:
 spread at most 25 % of the change, or at most 1.5 deg), the compensations every seed shows, and
 the time to the first feasible candidate against the whole search.
 
