@@ -7,9 +7,10 @@ criterion ``preserve`` (weight 1) and ``change`` (weight 0.1), a smaller initial
 the consensus of each seed's prediction ("after") and of each seed's first feasible candidate
 ("before": what the search without a secondary criterion predicts; the searches are identical up
 to that candidate). Writes benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed
-spread against the predicted change, the issue's check (on the modification space's coordinates and the hip, knee and ankle angles:
-spread at most 25 % of the change, or at most 1.5 deg), the compensations every seed shows, and
-the time to the first feasible candidate against the whole search.
+spread against the predicted change, the issue's check (on the modification space's coordinates
+and the hip, knee and ankle angles: spread at most 25 % of the change, or at most 1.5 deg), the
+compensations every seed shows, and the time to the first feasible candidate against the whole
+search.
 
 Run: .venv/bin/python benchmarks/seeds.py [--scenario NAME] [--seeds 5] [--run-dir runs/seeds-bench]
 [--set KEY=VALUE ...] [--tag TAG] (resumable: run it again on the same --run-dir after a kill).
