@@ -123,3 +123,27 @@ def test_control_slice_finds_a_coordinate_in_the_vector():
         assert labels == [f"knee_angle_r[{k}]" for k in range(8)]
     with pytest.raises(ConfigError, match="ankle_angle_r is not one of its coordinates"):
         stiff_knee().control_slice("ankle_angle_r")
+
+
+def test_coarse_coordinates_spread_their_offsets_over_the_control_points(library):
+    from gaitpredict.curves.modification import CoordinateBounds, ModificationSpace, spread_matrix, stiff_knee
+    from gaitpredict.errors import ConfigError
+
+    full = stiff_knee()
+    coarse = ModificationSpace(tuple(CoordinateBounds(c.name, c.low, c.high, 0 if c.name == "knee_angle_r" else 4)
+                                     for c in full.coordinates), phase_shift=True)
+    assert coarse.size == 5 * 5 + 9 and coarse.coarse("lumbar_bending") and not coarse.coarse("knee_angle_r")
+    assert coarse.labels()[:4] == [f"pelvis_list[{k}/4]" for k in range(4)]
+    assert coarse.labels()[coarse.control_slice("knee_angle_r")] == [f"knee_angle_r[{k}]" for k in range(8)]
+    vec = np.zeros(coarse.size)
+    vec[coarse.control_slice("lumbar_bending")] = [2.0, -2.0, 4.0, 0.0]
+    vec[coarse.control_slice("knee_angle_r")] = np.arange(8.0)
+    mod = coarse.apply(library[0], vec)
+    j = library[0].coordinate_names.index("lumbar_bending")
+    np.testing.assert_allclose(np.degrees(mod.values[j] - library[0].values[j]), [2, 0, -2, 1, 4, 2, 0, 1], atol=1e-12)
+    k = library[0].coordinate_names.index("knee_angle_r")
+    np.testing.assert_allclose(np.degrees(mod.values[k] - library[0].values[k]), np.arange(8.0), atol=1e-12)
+    np.testing.assert_allclose(spread_matrix(8, 8), np.eye(8))
+    np.testing.assert_allclose(spread_matrix(3, 8).sum(axis=1), 1.0)  # convex: offsets stay within bounds
+    with pytest.raises(ConfigError, match="pelvis_list points expected 1..8"):
+        ModificationSpace((CoordinateBounds("pelvis_list", -1.0, 1.0, 9),))

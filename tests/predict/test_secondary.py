@@ -237,3 +237,16 @@ def test_the_several_seeds_recipe_fills_only_what_the_scenario_and_set_leave_ope
     file_search = 'name = "x"\n[search]\npatience = 7\n'
     assert "search.patience=40" not in recipe_edits(file_search, [])
     assert recipe_edits("not = [valid", []) == []  # the scenario's own loading reports a broken file
+
+
+def test_a_coarse_stopped_coordinate_starts_clipped_in_the_tracked_reference():
+    from gaitpredict.predict import evaluate as E
+    from gaitpredict.scenarios import files
+
+    full = files.compile_scenario(files.load("knee_brace")[0]).scenario
+    coarse = files.compile_scenario(files.load("knee_brace", ["search.coordinates.5.points=4"])[0]).scenario
+    assert coarse.space.size == full.space.size - 4
+    assert np.abs(E.start_vector(full)).max() > 10 and not E.start_vector(coarse).any()
+    j = E.held_reference(full).coordinate_names.index("knee_angle_r")
+    assert np.degrees(E.held_reference(coarse).values[j].min()) >= -20.0 - 1e-9
+    assert np.degrees(E.held_reference(full).values[j].min()) < -20.0  # the start vector clips it instead

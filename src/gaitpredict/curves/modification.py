@@ -2,9 +2,10 @@
 
 A ``ModificationSpace`` selects coordinates by name; each selected coordinate contributes its K
 control-point value offsets (and, optionally, one phase shift of the whole curve) to the
-optimisation vector. Bounds are in physical units (deg for angles, m for translations). Any
-vector maps to a CurveSet whose curves are still periodic C2 NURBS (only control values and
-positions move).
+optimisation vector, or with ``points`` P < K, P offsets evenly spaced over the cycle that periodic
+linear interpolation spreads onto the K control points (a coarser curve change, fewer parameters).
+Bounds are in physical units (deg for angles, m for translations). Any vector maps to a CurveSet
+whose curves are still periodic C2 NURBS (only control values and positions move).
 """
 
 from __future__ import annotations
@@ -19,14 +20,29 @@ from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.errors import ConfigError
 
 
-@checked(name=name_in(C.COORDINATES, "a coordinate of the model"))
+@checked(name=name_in(C.COORDINATES, "a coordinate of the model"), points=at_least(0))
 @dataclass(frozen=True)
 class CoordinateBounds:
-    """Offset range of one coordinate's control values: deg for angles, m for translations."""
+    """Offset range of one coordinate's control values: deg for angles, m for translations;
+    ``points``: how many offsets the search moves (0: one per control point)."""
 
     name: str
     low: float
     high: float
+    points: int = 0
+
+
+def spread_matrix(points: int, n_control: int) -> np.ndarray:
+    """(n_control x points): offsets at ``points`` phases evenly spaced over the periodic curve
+    onto its control points by periodic linear interpolation (the identity when points == n_control).
+    Each row is a convex combination, so the control offsets stay within the offsets' bounds."""
+    at = np.arange(n_control) * points / n_control
+    lower = np.floor(at).astype(int)
+    w = at - lower
+    out = np.zeros((n_control, points))
+    out[np.arange(n_control), lower % points] += 1.0 - w
+    out[np.arange(n_control), (lower + 1) % points] += w
+    return out
 
 
 @checked(coordinates=NON_EMPTY, n_control=at_least(4), max_phase_shift=between(0.0, 0.5, low_open=True))
@@ -46,11 +62,22 @@ class ModificationSpace:
                 raise ConfigError(f"modification space: {c.name} listed twice")
             if not c.low < c.high:
                 raise ConfigError(f"modification space: {c.name} bounds must satisfy low < high")
+            if not 0 <= c.points <= self.n_control:
+                raise ConfigError(f"modification space: {c.name} points expected 1..{self.n_control} "
+                                  f"(0: all control points), found {c.points}")
             seen.add(c.name)
+
+    def points(self, c: CoordinateBounds) -> int:
+        """How many offsets coordinate ``c`` contributes."""
+        return c.points or self.n_control
+
+    def coarse(self, name: str) -> bool:
+        """Whether coordinate ``name`` moves fewer offsets than its curve has control points."""
+        return any(c.name == name and self.points(c) < self.n_control for c in self.coordinates)
 
     @property
     def size(self) -> int:
-        return len(self.coordinates) * (self.n_control + (1 if self.phase_shift else 0))
+        return sum(self.points(c) + (1 if self.phase_shift else 0) for c in self.coordinates)
 
     def _scale(self, name: str) -> float:
         return 1.0 if name in C.TRANSLATIONS else np.pi / 180.0
@@ -59,8 +86,8 @@ class ModificationSpace:
         """Lower and upper bounds of the vector, physical units (deg, m, fraction of cycle)."""
         lo, hi = [], []
         for c in self.coordinates:
-            lo += [c.low] * self.n_control
-            hi += [c.high] * self.n_control
+            lo += [c.low] * self.points(c)
+            hi += [c.high] * self.points(c)
             if self.phase_shift:
                 lo.append(-self.max_phase_shift)
                 hi.append(self.max_phase_shift)
@@ -71,23 +98,25 @@ class ModificationSpace:
         cycle for phase shifts (the units ``change`` reports)."""
         out = []
         for c in self.coordinates:
-            out += [100.0 if c.name in C.TRANSLATIONS else 1.0] * self.n_control
+            out += [100.0 if c.name in C.TRANSLATIONS else 1.0] * self.points(c)
             if self.phase_shift:
                 out.append(100.0)
         return np.array(out)
 
     def control_slice(self, name: str) -> slice:
-        """Where coordinate ``name``'s control-value offsets sit in a vector."""
+        """Where coordinate ``name``'s offsets sit in a vector."""
         names = [c.name for c in self.coordinates]
         if name not in names:
             raise ConfigError(f"modification space: {name} is not one of its coordinates ({', '.join(names)})")
-        k = names.index(name) * (self.n_control + (1 if self.phase_shift else 0))
-        return slice(k, k + self.n_control)
+        k = sum(self.points(c) + (1 if self.phase_shift else 0) for c in self.coordinates[:names.index(name)])
+        return slice(k, k + self.points(self.coordinates[names.index(name)]))
 
     def labels(self) -> list[str]:
+        """Parameter names: "name[k]" per control point, "name[k/P]" for a coarse coordinate's P offsets."""
         out = []
         for c in self.coordinates:
-            out += [f"{c.name}[{k}]" for k in range(self.n_control)]
+            p = self.points(c)
+            out += [f"{c.name}[{k}]" if p == self.n_control else f"{c.name}[{k}/{p}]" for k in range(p)]
             if self.phase_shift:
                 out.append(f"{c.name}:shift")
         return out
@@ -106,8 +135,10 @@ class ModificationSpace:
         for c in self.coordinates:
             j = curves.coordinate_names.index(c.name)
             changed.append(j)
-            values[j] += self._scale(c.name) * vector[k:k + self.n_control]
-            k += self.n_control
+            p = self.points(c)
+            offsets = vector[k:k + p] if p == self.n_control else spread_matrix(p, self.n_control) @ vector[k:k + p]
+            values[j] += self._scale(c.name) * offsets
+            k += p
             if self.phase_shift:
                 positions[j] = positions[j] + vector[k]
                 k += 1

@@ -132,7 +132,7 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
         lo, hi = space.bounds()
         names = [c.name for c in space.coordinates]
         for name, (low, high) in cfg.sim.condition.limits_deg().items():
-            if name in names:
+            if name in names and not space.coarse(name):
                 sl = space.control_slice(name)
                 ref = load_reference(cfg.reference, cfg.sim.model.subject)
                 vec[sl] = np.clip(clip_offsets(ref, name, low, high), lo[sl], hi[sl])
@@ -141,11 +141,11 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
 
 def held_reference(cfg: ScenarioConfig) -> CurveSet:
     """The reference the simulation tracks: with ``start = "within_stops"``, every stopped or locked
-    coordinate outside the modification space has its curve clipped into its stops (the search
-    cannot move it, and a servo should not pull against the device); those inside the space start
-    clipped through ``start_vector``."""
+    coordinate outside the modification space, or coarse within it (``ModificationSpace.coarse``),
+    has its curve clipped into its stops (the search cannot move it, or not point by point, and a
+    servo should not pull against the device); the others start clipped through ``start_vector``."""
     ref = load_reference(cfg.reference, cfg.sim.model.subject)
-    space = {c.name for c in cfg.space.coordinates}
+    space = {c.name for c in cfg.space.coordinates if not cfg.space.coarse(c.name)}
     held = {n: lim for n, lim in cfg.sim.condition.limits_deg().items() if n not in space}
     if cfg.start != "within_stops" or not held:
         return ref

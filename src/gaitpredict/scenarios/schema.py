@@ -154,14 +154,17 @@ class Objective:
     onsets: Onsets = field(default_factory=Onsets)
 
 
-@checked(name=_COORDINATE)
+@checked(name=_COORDINATE, points=at_least(0))
 @dataclass(frozen=True)
 class SearchCoordinate:
-    """A coordinate whose control values the search moves, by offsets within [low, high] (deg or m)."""
+    """A coordinate whose control values the search moves, by offsets within [low, high] (deg or m);
+    ``points``: that many offsets evenly spaced over the cycle, interpolated onto the curve's control
+    points (0: one offset per control point)."""
 
     name: str
     low: float
     high: float
+    points: int = 0
 
     def __post_init__(self):
         if not self.low < self.high:
@@ -305,7 +308,8 @@ def compile_scenario(scenario: Scenario) -> PredictConfig:
     """The prediction run's config."""
     check_against_model(scenario.condition, scenario.subject)
     s = scenario.search
-    space = ModificationSpace(tuple(CoordinateBounds(c.name, float(c.low), float(c.high)) for c in s.coordinates),
+    space = ModificationSpace(tuple(CoordinateBounds(c.name, float(c.low), float(c.high), c.points)
+                                    for c in s.coordinates),
                               phase_shift=s.phase_shift, max_phase_shift=s.max_phase_shift)
     sim = SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition)
     policy = resolve_policy(scenario.policy, scenario.subject)[0]  # the file the run records, and its digest
