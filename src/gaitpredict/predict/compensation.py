@@ -64,6 +64,12 @@ def reference_cycle(curves) -> np.ndarray:
     return q
 
 
+def cycle_variation(cycles) -> np.ndarray:
+    """The person's stride-to-stride variation (29, rad / m): per coordinate, the standard deviation
+    across their cycles (CurveSets) at each % of the cycle, averaged over the cycle; zeros for one cycle."""
+    return np.stack([reference_cycle(c) for c in cycles]).std(axis=0).mean(axis=0)
+
+
 def compensations(predicted: np.ndarray, reference: np.ndarray) -> list[dict]:
     """Rows per coordinate: range, peak (max) and mean of reference and prediction (deg, or m)."""
     rows = []

@@ -13,7 +13,7 @@ from gaitpredict.curves.modification import ModificationSpace, clip_offsets, sti
 from gaitpredict.errors import GaitError
 from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
-from gaitpredict.predict.compensation import reference_cycle
+from gaitpredict.predict.compensation import cycle_variation, reference_cycle
 from gaitpredict.sim import layout
 from gaitpredict.sim.condition import ConditionConfig, JointStop
 from gaitpredict.sim.config import SimConfig
@@ -139,6 +139,13 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
     return vec
 
 
+def person_variation(subject: str) -> np.ndarray:
+    """``compensation.cycle_variation`` of the subject's library cycles (29, rad / m)."""
+    from gaitpredict.data.subjects import library
+
+    return cycle_variation(library(subject))
+
+
 def held_reference(cfg: ScenarioConfig) -> CurveSet:
     """The reference the simulation tracks: with ``start = "within_stops"``, every stopped or locked
     coordinate outside the modification space, or coarse within it (``ModificationSpace.coarse``),
@@ -169,6 +176,8 @@ class Context:
         self.space = cfg.space
         #: The person's own reference cycle (before any device clips it): what ``preserve`` compares with.
         self.reference_cycle = reference_cycle(load_reference(cfg.reference, cfg.sim.model.subject))
+        #: The person's stride-to-stride variation over their library's cycles (``preserve_sd``).
+        self.variation = person_variation(cfg.sim.model.subject)
         self._start, self._units = start_vector(cfg), cfg.space.display_units()
 
     def moved(self, vector: np.ndarray) -> np.ndarray:
@@ -192,14 +201,15 @@ class ContextSetup:
         return Context(self.cfg)
 
 
-def summarise(r: Rollout, cfg: ScenarioConfig, reference: np.ndarray, moved: np.ndarray | None = None) -> dict:
+def summarise(r: Rollout, cfg: ScenarioConfig, reference: np.ndarray, moved: np.ndarray | None = None,
+              variation: np.ndarray | None = None) -> dict:
     """The objective and its terms; the secondary criterion and its terms (on a feasible walk, else
     None and {}); the walk; each constraint's measure (mean over the scored cycles) and whether all
     hold (a cycle completed and every constraint term 0). ``reference``: ``Context.reference_cycle``;
-    ``moved``: ``Context.moved`` of the candidate."""
+    ``moved``: ``Context.moved`` of the candidate; ``variation``: ``Context.variation``."""
     total, terms = O.score(r, cfg.objective)
     keys = [t.key for t in cfg.objective.constraints]
-    second, second_terms = (O.secondary(r, cfg.objective, reference, moved)
+    second, second_terms = (O.secondary(r, cfg.objective, reference, moved, variation)
                             if total == 0.0 and cfg.objective.secondary else (None, {}))
     return {"objective": total, "terms": terms, "secondary": second, "secondary_terms": second_terms,
             "cycles": r.cycles_completed, "success": bool(r.success),
@@ -223,7 +233,7 @@ def evaluate_task(ctx: Context, task: tuple) -> dict:
                 "terms": {}, "secondary": None, "secondary_terms": {}, "cycles": 0, "success": False,
                 "failure": f"diverged ({exc})", "failure_time_s": 0.0,
                 "constraints": {t.key: None for t in cfg.objective.constraints}, "constraints_met": False}
-    out = summarise(r, cfg, ctx.reference_cycle, ctx.moved(vector))
+    out = summarise(r, cfg, ctx.reference_cycle, ctx.moved(vector), ctx.variation)
     if keep is not None:
         from gaitpredict.predict.compensation import cycle_coordinates
 

@@ -140,18 +140,45 @@ def grf_symmetry(r: Rollout, *, tolerance_pct: float = 5.0, last: int = 10) -> f
     return float(max(np.mean(asym) - tolerance_pct, 0.0))
 
 
-def preserve(r: Rollout, *, reference: np.ndarray, exclude: tuple[str, ...] = (), last: int = 10) -> float:
-    """RMS (deg), over the joint and pelvis angles not in ``exclude``, of the mean scored cycle
-    (in its direction of progression, time-normalised) against ``reference`` (101 x 29, the person's
-    reference cycle): the paper's "preserve the walking pattern". Infinite without a completed cycle."""
+def _deviation(r: Rollout, reference: np.ndarray, exclude: tuple[str, ...], last: int) -> tuple[np.ndarray, list[int]] | None:
+    """The mean scored cycle (in its direction of progression, time-normalised) less ``reference``
+    (101 x 29) on the joint and pelvis angles not in ``exclude`` (rad), and their columns; None
+    without a completed cycle."""
     from gaitpredict.predict.compensation import cycle_coordinates
 
     n = len(r.cycle_bounds())
     if not n:
-        return float("inf")
+        return None
     mean = np.mean([cycle_coordinates(r, i) for i in range(max(n - last, 0), n)], axis=0)
     cols = [j for j, name in enumerate(C.COORDINATES) if name in C.ANGLES and name not in exclude]
-    return float(np.degrees(np.sqrt(np.mean((mean[:, cols] - reference[:, cols]) ** 2))))
+    return mean[:, cols] - reference[:, cols], cols
+
+
+def preserve(r: Rollout, *, reference: np.ndarray, exclude: tuple[str, ...] = (), last: int = 10) -> float:
+    """RMS (deg), over the joint and pelvis angles not in ``exclude``, of the mean scored cycle
+    against ``reference`` (101 x 29, the person's reference cycle): the paper's "preserve the
+    walking pattern". Infinite without a completed cycle."""
+    dev = _deviation(r, reference, exclude, last)
+    return float("inf") if dev is None else float(np.degrees(np.sqrt(np.mean(dev[0] ** 2))))
+
+
+#: The smallest stride-to-stride standard deviation (deg) ``preserve_sd`` divides by: an angle the
+#: person holds almost still must not make every candidate's tiny deviation there decisive.
+VARIATION_FLOOR_DEG = 0.5
+
+
+def preserve_sd(r: Rollout, *, reference: np.ndarray, variation: np.ndarray, exclude: tuple[str, ...] = (),
+                last: int = 10) -> float:
+    """``preserve`` in the person's own units: the RMS, over the same angles, of each deviation
+    divided by the person's stride-to-stride standard deviation of that angle (``variation``, 29,
+    rad: ``compensation.cycle_variation``; at least ``VARIATION_FLOOR_DEG``). A deviation the
+    person's own strides never show (a trunk lean of 2 deg against their 0.4) weighs more than one
+    within their variation (2 deg of hip rotation against their 5). Infinite without a completed cycle."""
+    dev = _deviation(r, reference, exclude, last)
+    if dev is None:
+        return float("inf")
+    sd = np.maximum(np.asarray(variation, dtype=float)[dev[1]], np.radians(VARIATION_FLOOR_DEG))
+    return float(np.sqrt(np.mean((dev[0] / sd) ** 2)))
 
 
 def effort(r: Rollout) -> float:
@@ -173,13 +200,13 @@ def change(r: Rollout, *, moved: np.ndarray | None = None) -> float:
 
 TERMS = {"failure": failure, "constraint": constraint, "heading": heading, "speed": speed, "flight": flight,
          "grf_peak": grf_peak, "onsets": onsets, "grf_symmetry": grf_symmetry, "effort": effort, "preserve": preserve,
-         "change": change}
+         "preserve_sd": preserve_sd, "change": change}
 #: The terms of the secondary criterion (``ObjectiveConfig.secondary``); ``preserve`` is only one.
-SECONDARY = ("preserve", "effort", "change")
+SECONDARY = ("preserve", "preserve_sd", "effort", "change")
 #: Parameters every term gets from the objective (the walk's and the scored cycles; the reference
-#: cycle and the constrained coordinates, which ``preserve`` leaves out; how far the candidate moved
-#: each parameter, for ``change``), not from its own.
-FROM_OBJECTIVE = ("cycles", "last", "reference", "exclude", "moved")
+#: cycle, the person's stride-to-stride variation and the constrained coordinates, which ``preserve``
+#: leaves out; how far the candidate moved each parameter, for ``change``), not from its own.
+FROM_OBJECTIVE = ("cycles", "last", "reference", "variation", "exclude", "moved")
 #: Parameters that hold names, not numbers.
 _TEXT = {"coordinate": C.COORDINATES, "measure": MEASURES, "bound": ("at_most", "at_least")}
 
@@ -246,8 +273,9 @@ class ObjectiveConfig:
             raise ConfigError(f"objective: term(s) {', '.join(twice)} given twice")
         if "failure" not in keys:
             raise ConfigError("objective: the failure term is required (a prediction must walk)")
-        if "preserve" in keys:
-            raise ConfigError("objective: preserve ranks feasible gaits; it is a secondary term (objective.secondary)")
+        ranking = [k for k in keys if k in ("preserve", "preserve_sd")]
+        if ranking:
+            raise ConfigError(f"objective: {ranking[0]} ranks feasible gaits; it is a secondary term (objective.secondary)")
         second = [t.name for t in self.secondary]
         if any(n not in SECONDARY for n in second) or len(set(second)) < len(second):
             raise ConfigError(f"objective.secondary: expected each of {', '.join(SECONDARY)} at most once, "
@@ -269,11 +297,11 @@ class ObjectiveConfig:
 
 
 def evaluate_term(r: Rollout, term: Term, cfg: ObjectiveConfig, reference: np.ndarray | None = None,
-                  moved: np.ndarray | None = None) -> float:
+                  moved: np.ndarray | None = None, variation: np.ndarray | None = None) -> float:
     fn = TERMS[term.name]
     accepted = inspect.signature(fn).parameters
     given = {"cycles": cfg.cycles, "last": cfg.scored_cycles, "reference": reference, "exclude": cfg.constrained,
-             "moved": moved}
+             "moved": moved, "variation": variation}
     return fn(r, **{k: v for k, v in given.items() if k in accepted}, **dict(term.params))
 
 
@@ -284,12 +312,13 @@ def score(r: Rollout, cfg: ObjectiveConfig) -> tuple[float, dict[str, float]]:
     return total, values
 
 
-def secondary(r: Rollout, cfg: ObjectiveConfig, reference: np.ndarray,
-              moved: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
+def secondary(r: Rollout, cfg: ObjectiveConfig, reference: np.ndarray, moved: np.ndarray | None = None,
+              variation: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
     """The secondary criterion and each of its terms' unweighted values; ``reference``: the
     person's reference cycle (101 x 29, ``compensation.reference_cycle``); ``moved``: how far the
-    candidate moved each search parameter from the start (``change``'s units)."""
-    values = {t.key: evaluate_term(r, t, cfg, reference, moved) for t in cfg.secondary}
+    candidate moved each search parameter from the start (``change``'s units); ``variation``: the
+    person's stride-to-stride standard deviations (``compensation.cycle_variation``)."""
+    values = {t.key: evaluate_term(r, t, cfg, reference, moved, variation) for t in cfg.secondary}
     return float(sum(t.weight * values[t.key] for t in cfg.secondary if t.weight)), values
 
 

@@ -86,17 +86,19 @@ class GrfSymmetry:
     tolerance_pct: float = 5.0
 
 
-@checked(preserve=NON_NEGATIVE, effort=NON_NEGATIVE, change=NON_NEGATIVE)
+@checked(preserve=NON_NEGATIVE, preserve_sd=NON_NEGATIVE, effort=NON_NEGATIVE, change=NON_NEGATIVE)
 @dataclass(frozen=True)
 class Secondary:
     """Which feasible gait is the prediction (objective 0: it walks and meets every constraint): the
     weights of the secondary criterion's terms (all 0: the first feasible candidate, as in the paper).
     ``preserve``: RMS (deg) of the mean scored cycle against the reference cycle over the angles no
-    constraint holds; ``effort``: squared joint torques integrated over time per metre walked
+    constraint holds; ``preserve_sd``: the same deviations in units of the person's stride-to-stride
+    standard deviation of each angle (at least 0.5 deg); ``effort``: squared joint torques integrated over time per metre walked
     (thousands of N^2 m^2 s / m); ``change``: RMS of the search's parameters' moves from its start
     (deg; cm for translations)."""
 
     preserve: float = 0.0
+    preserve_sd: float = 0.0
     effort: float = 0.0
     change: float = 0.0
 
