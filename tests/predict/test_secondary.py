@@ -52,11 +52,33 @@ def test_preserve_measures_the_unconstrained_angles_against_the_reference(walk):
     assert O.preserve(r, reference=shifted, last=3) == pytest.approx(base, abs=1e-12)
 
 
+def test_preserve_sd_weighs_each_deviation_by_the_person_s_own_variation(walk, library):
+    from gaitpredict.predict.compensation import cycle_variation
+
+    r, ref = walk
+    sd = cycle_variation(library)
+    assert sd.shape == (len(C.COORDINATES),) and (sd > 0).all()
+    assert not cycle_variation(library[:1]).any()  # one cycle: no variation
+    flat = np.full(len(C.COORDINATES), np.radians(2.0))  # the same 2 deg for every angle: preserve / 2
+    assert O.preserve_sd(r, reference=ref, variation=flat, last=3) == pytest.approx(O.preserve(r, reference=ref, last=3) / 2)
+    base = O.preserve_sd(r, reference=ref, variation=sd, last=3)
+    cost = {}
+    for name in ("lumbar_bending", "hip_rotation_l"):  # the person's variation: about 0.4 and 5 deg
+        moved = ref.copy()
+        moved[:, C.index(name)] += np.radians(2.0)
+        cost[name] = O.preserve_sd(r, reference=moved, variation=sd, last=3) - base
+    assert cost["lumbar_bending"] > 5 * abs(cost["hip_rotation_l"])
+    tiny = sd.copy()
+    tiny[C.index("lumbar_bending")] = 0.0  # held still by the person: divided by the floor, not by 0
+    assert np.isfinite(O.preserve_sd(r, reference=ref, variation=tiny, last=3))
+
+
 def test_preserve_is_a_secondary_term_only():
     from gaitpredict.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="secondary term"):
-        O.ObjectiveConfig(terms=(O.Term("failure", 1000.0), O.Term("preserve", 1.0)))
+    for name in ("preserve", "preserve_sd"):
+        with pytest.raises(ConfigError, match="secondary term"):
+            O.ObjectiveConfig(terms=(O.Term("failure", 1000.0), O.Term(name, 1.0)))
     with pytest.raises(ConfigError, match="objective.secondary"):
         O.ObjectiveConfig(secondary=(O.Term("heading", 1.0),))
 
@@ -107,6 +129,13 @@ def test_the_search_goes_on_after_the_first_feasible_candidate_and_says_why_it_s
     assert first["generations"] < pred["generations"]
     saved = json.loads((tmp_path / "ranked" / "prediction.json").read_text())
     assert saved["secondary_weights"] == {"preserve": 1.0}
+
+
+def test_a_search_ranked_by_preserve_sd_records_it(tmp_path):
+    run = _secondary_run(tmp_path, "sd", "objective.secondary.preserve_sd=1", "search.max_generations=4")
+    pred = run.finish(run.search(SerialExecutor(), progress=False))
+    assert pred["objective"] == 0.0 and set(pred["secondary_terms"]) == {"preserve_sd"}
+    assert 0.0 < pred["secondary"] == pred["secondary_reevaluated"] == pred["secondary_terms"]["preserve_sd"]
 
 
 def test_a_resumed_ranked_search_ends_where_an_unbroken_one_ends(tmp_path):
