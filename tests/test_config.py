@@ -55,11 +55,13 @@ DOCUMENTED = {
     ("Objective", "device_tolerance_deg", 0): "a device's constraint at its exact angle",
     **{(c, "weight", 0): "weight 0: the term is not scored"
        for c in ("Heading", "Speed", "GrfSymmetry", "Flight", "GrfPeak", "Onsets")},
-    **{("Secondary", k, 0): "weight 0: the term does not rank the feasible gaits" for k in ("preserve", "effort", "change")},
+    **{("Secondary", k, 0): "weight 0: the term does not rank the feasible gaits"
+       for k in ("preserve", "preserve_sd", "effort", "change")},
     ("Heading", "tolerance_deg_per_cycle", 0): "no tolerance", ("GrfSymmetry", "tolerance_pct", 0): "no tolerance",
     ("Flight", "tolerance_pct", 0): "no tolerance", ("Onsets", "tolerance", 0): "no tolerance",
     **{(c, k, v): "an offset bound (deg or m)" for c in ("SearchCoordinate", "CoordinateBounds") for k in ("low", "high")
        for v in (-1, 0)},
+    **{(c, "points", 0): "0: one offset per control point" for c in ("SearchCoordinate", "CoordinateBounds")},
     ("Search", "phase_shift", 0): "false: no phase shifts",
     # the search fields of a scenario mean what PredictConfig's do
     **{("Search", k, v): m for (c, k, v), m in list(_PREDICT.items()) if c == "PredictConfig" and k not in (
