@@ -13,7 +13,8 @@ the last ones of the walk). New terms register in ``TERMS`` without touching the
 
 The secondary criterion (``ObjectiveConfig.secondary``) ranks the feasible gaits (objective 0: they
 walk and meet every constraint) among themselves: ``preserve`` (how far the walk strays from the
-person's own reference on the coordinates nothing constrains) and ``effort``. The search ranks every
+person's own reference on the coordinates nothing constrains; ``preserve_sd`` the same in units of
+the person's stride-to-stride variation), ``effort`` and ``change``. The search ranks every
 feasible candidate before every infeasible one (``fitness``), so feasibility always comes first.
 """
 
