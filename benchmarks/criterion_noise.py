@@ -24,7 +24,6 @@ import numpy as np
 from gaitpredict import coordinates as C
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
-from gaitpredict.predict.compensation import reference_cycle
 from gaitpredict.predict.run import load_config
 from gaitpredict.rundir import write_json
 
@@ -42,7 +41,6 @@ def main() -> None:
     scenario = cfg.scenario
     vector = np.array(E.load_json(run / "prediction.json")["vector"])
     ctx = E.Context(scenario)
-    ref = reference_cycle(E.load_reference(scenario.reference, scenario.sim.model.subject))
     low, high = (np.asarray(b) for b in scenario.space.bounds())
     rng = np.random.default_rng(0)
 
@@ -50,7 +48,8 @@ def main() -> None:
         r = ctx.simulate(v)
         if r.cycles_completed < scenario.objective.cycles:
             return None
-        return O.preserve(r, reference=ref, exclude=scenario.objective.constrained, last=scenario.objective.scored_cycles)
+        return O.preserve(r, reference=ctx.reference_cycle, exclude=scenario.objective.constrained,
+                          last=scenario.objective.scored_cycles)
 
     at = preserve(vector)
     rows = []

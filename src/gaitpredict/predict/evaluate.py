@@ -201,15 +201,15 @@ class ContextSetup:
         return Context(self.cfg)
 
 
-def summarise(r: Rollout, cfg: ScenarioConfig, reference: np.ndarray, moved: np.ndarray | None = None,
-              variation: np.ndarray | None = None) -> dict:
-    """The objective and its terms; the secondary criterion and its terms (on a feasible walk, else
-    None and {}); the walk; each constraint's measure (mean over the scored cycles) and whether all
-    hold (a cycle completed and every constraint term 0). ``reference``: ``Context.reference_cycle``;
-    ``moved``: ``Context.moved`` of the candidate; ``variation``: ``Context.variation``."""
+def summarise(r: Rollout, ctx: Context, vector: np.ndarray) -> dict:
+    """Of candidate ``vector``'s walk ``r`` in ``ctx``'s scenario: the objective and its terms; the
+    secondary criterion and its terms (on a feasible walk, else None and {}); the walk; each
+    constraint's measure (mean over the scored cycles) and whether all hold (a cycle completed and
+    every constraint term 0)."""
+    cfg = ctx.cfg
     total, terms = O.score(r, cfg.objective)
     keys = [t.key for t in cfg.objective.constraints]
-    second, second_terms = (O.secondary(r, cfg.objective, reference, moved, variation)
+    second, second_terms = (O.secondary(r, cfg.objective, ctx.reference_cycle, ctx.moved(vector), ctx.variation)
                             if total == 0.0 and cfg.objective.secondary else (None, {}))
     return {"objective": total, "terms": terms, "secondary": second, "secondary_terms": second_terms,
             "cycles": r.cycles_completed, "success": bool(r.success),
@@ -233,7 +233,7 @@ def evaluate_task(ctx: Context, task: tuple) -> dict:
                 "terms": {}, "secondary": None, "secondary_terms": {}, "cycles": 0, "success": False,
                 "failure": f"diverged ({exc})", "failure_time_s": 0.0,
                 "constraints": {t.key: None for t in cfg.objective.constraints}, "constraints_met": False}
-    out = summarise(r, cfg, ctx.reference_cycle, ctx.moved(vector), ctx.variation)
+    out = summarise(r, ctx, vector)
     if keep is not None:
         from gaitpredict.predict.compensation import cycle_coordinates
 

@@ -204,6 +204,8 @@ TERMS = {"failure": failure, "constraint": constraint, "heading": heading, "spee
          "preserve_sd": preserve_sd, "change": change}
 #: The terms of the secondary criterion (``ObjectiveConfig.secondary``); ``preserve`` is only one.
 SECONDARY = ("preserve", "preserve_sd", "effort", "change")
+#: The secondary terms that only rank feasible gaits (``effort`` and ``change`` may also be objective terms).
+RANKING_ONLY = ("preserve", "preserve_sd")
 #: Parameters every term gets from the objective (the walk's and the scored cycles; the reference
 #: cycle, the person's stride-to-stride variation and the constrained coordinates, which ``preserve``
 #: leaves out; how far the candidate moved each parameter, for ``change``), not from its own.
@@ -274,7 +276,7 @@ class ObjectiveConfig:
             raise ConfigError(f"objective: term(s) {', '.join(twice)} given twice")
         if "failure" not in keys:
             raise ConfigError("objective: the failure term is required (a prediction must walk)")
-        ranking = [k for k in keys if k in ("preserve", "preserve_sd")]
+        ranking = [k for k in keys if k in RANKING_ONLY]
         if ranking:
             raise ConfigError(f"objective: {ranking[0]} ranks feasible gaits; it is a secondary term (objective.secondary)")
         second = [t.name for t in self.secondary]

@@ -329,7 +329,7 @@ class PredictionRun:
         write_csv(self.run_dir / "prediction.csv", rollout.time_s, coords)
         ref_q = ctx.reference.targets(rollout.start_phase + rollout.time_s / rollout.period_s)
         write_mot(self.run_dir / "reference.mot", rollout.time_s, ref_q, name=f"gaitpredict reference {ctx.reference.name}")
-        objective, final = scen.objective, E.summarise(rollout, scen, ctx.reference_cycle, ctx.moved(vector), ctx.variation)
+        objective, final = scen.objective, E.summarise(rollout, ctx, vector)
         best = st.best_summary
         pred = {
             "scenario": scen.name, "title": scen.title,

@@ -93,9 +93,9 @@ class Secondary:
     weights of the secondary criterion's terms (all 0: the first feasible candidate, as in the paper).
     ``preserve``: RMS (deg) of the mean scored cycle against the reference cycle over the angles no
     constraint holds; ``preserve_sd``: the same deviations in units of the person's stride-to-stride
-    standard deviation of each angle (at least 0.5 deg); ``effort``: squared joint torques integrated over time per metre walked
-    (thousands of N^2 m^2 s / m); ``change``: RMS of the search's parameters' moves from its start
-    (deg; cm for translations)."""
+    standard deviation of each angle (at least 0.5 deg); ``effort``: squared joint torques
+    integrated over time per metre walked (thousands of N^2 m^2 s / m); ``change``: RMS of the
+    search's parameters' moves from its start (deg; cm for translations)."""
 
     preserve: float = 0.0
     preserve_sd: float = 0.0
