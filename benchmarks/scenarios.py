@@ -8,6 +8,8 @@ walk without the condition, and the compensations of the 13th cycle against the 
 
   .venv/bin/python benchmarks/scenarios.py [--runs runs/scenarios] [--only NAME ...]
   .venv/bin/python benchmarks/scenarios.py --table      # the docs table, from docs/results/scenarios
+
+Each JSON's ``machine`` holds the speed probe of ``benchmarks/machine.py`` taken before its search.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from gaitpredict.sim.realism import body_weight_n
 from gaitpredict.sim.reference import reference_qpos_qvel
 from gaitpredict.sim.rollout import Rollout
 from gaitpredict.sim.simulator import Simulator
+from machine import machine, walk_15_cycles_s
 
 OUT = Path(__file__).parents[1] / "docs" / "results" / "scenarios"
 
@@ -127,15 +130,17 @@ def _row(name, walked, cons, rob, m, walk, human, search) -> str:
     push = f"{walk['propulsive_peak_r_bw']:.2f} / {walk['propulsive_peak_l_bw']:.2f}" if walk else "-"
     return (f"| {name} | {walked} | {cons} | {rob} | {f('flight_pct')} | {f('double_support_pct')} | "
             f"{f('stance_r_pct', '{:.0f}')} / {f('stance_l_pct', '{:.0f}')} | {f('grf_p95_bw', '{:.2f}')} | {push} | "
-            f"{f('step_length_asym_pct')} | {f('speed_m_s', '{:.2f}')} | {human} | {search} |")
+            f"{f('onsets_r')} / {f('onsets_l')} | {f('step_length_asym_pct')} | {f('speed_m_s', '{:.2f}')} | "
+            f"{human} | {search} |")
 
 
 def table() -> str:
     """The markdown table of docs/prediction.md, one row per scenario's JSON, after the policy's
     walk without a condition."""
     rows = ["| scenario | walked | constraints (mean of the scored cycles) | robustness: walked / constraints held | "
-            "flight % | double support % | stance R / L % | GRF p95 BW | push-off R / L BW | step length asymmetry % | "
-            "speed m/s | human-like | generations / search time |", "|" + "---|" * 13]
+            "flight % | double support % | stance R / L % | GRF p95 BW | push-off R / L BW | "
+            "contact onsets per stride R / L | step length asymmetry % | speed m/s | human-like | "
+            "generations / search time |", "|" + "---|" * 14]
     results = [json.loads(p.read_text()) for p in sorted(OUT.glob("*.json"))]
     if results:
         normal = results[0]["walk_without_condition"]
@@ -164,8 +169,10 @@ def main() -> None:
     normal = baseline()
     for name in args.only or files.builtin_names():
         run_dir = Path(args.runs) / name
+        probe = walk_15_cycles_s()  # the searches' budgets are wall time: how fast the machine was
         wall = run(name, run_dir)
-        write_json(OUT / f"{name}.json", summary(name, run_dir, wall, normal))
+        write_json(OUT / f"{name}.json", summary(name, run_dir, wall, normal) | {
+            "machine": machine(walk_15_cycles_s=probe)})
         print(f"{name}: {OUT / f'{name}.json'}", flush=True)
 
 

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
 from gaitpredict.cli import main as cli
 from gaitpredict.predict.seeds import consensus, recipe_edits
 from gaitpredict.scenarios import files
+from machine import machine, walk_15_cycles_s
 
 RESULTS = Path(__file__).parent / "results"
 CHECKED = ("hip_flexion_r", "hip_flexion_l", "knee_angle_r", "knee_angle_l", "ankle_angle_r", "ankle_angle_l")
@@ -56,6 +55,7 @@ def main() -> None:
     p.add_argument("--tag", default="", help="results file seeds_SCENARIO_TAG.json (default: seeds_SCENARIO.json)")
     args = p.parse_args()
     run = Path(args.run_dir)
+    probe_before = walk_15_cycles_s()
     t0 = time.perf_counter()
     if (run / "seeds.json").is_file():
         code = cli(["predict", "--resume", str(run), "--no-robustness", "--no-report"])
@@ -66,6 +66,7 @@ def main() -> None:
     if code:
         raise SystemExit(code)
     wall = time.perf_counter() - t0
+    probe_after = walk_15_cycles_s()
     settings = [*recipe_edits(files.source_of(args.scenario)[1], args.set), *args.set]
     after, before = consensus(run), consensus(run, choice="first_feasible")
     scenario = files.load(args.scenario)[0]
@@ -76,7 +77,7 @@ def main() -> None:
                 f"with {' '.join(settings)}; 'before': each seed's first feasible candidate "
                 "(the search without a criterion stops there); spread = RMS of the seeds' mean scored cycles around "
                 "their mean, change = RMS of that mean against the reference cycle (deg; cm for pelvis_ty)",
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": machine(walk_15_cycles_s={"before": probe_before, "after": probe_after}),
         "command": " ".join([f"python benchmarks/seeds.py --scenario {args.scenario} --seeds {args.seeds}",
                              *(f"--set {kv}" for kv in args.set), *([f"--tag {args.tag}"] if args.tag else [])]),
         "settings": settings,
