@@ -180,7 +180,7 @@ def test_seeds_run_independent_searches_and_their_consensus(tmp_path, capsys):
     config = json.loads((run / "seed-7" / "config.json").read_text())
     assert {t["name"]: t["weight"] for t in config["scenario"]["objective"]["secondary"]} == \
         {"preserve": 1.0, "change": 0.1}
-    assert config["sigma0"] == 0.06 and config["patience"] == 40 and config["max_generations"] == 2
+    assert config["sigma0"] == 0.06 and config["patience"] == 80 and config["max_generations"] == 2
     listing = json.loads((run / "seeds.json").read_text())
     assert listing == {"seeds": [7, 8, 9], "dirs": ["seed-7", "seed-8", "seed-9"]}
     preds = [json.loads((run / d / "prediction.json").read_text()) for d in listing["dirs"]]
@@ -264,7 +264,7 @@ def test_the_several_seeds_recipe_fills_only_what_the_scenario_and_set_leave_ope
     assert recipe_edits(source_of("knee_brace")[1], ["objective.secondary.effort=1"]) == \
         [e for e in everything if e.startswith("search.")]
     file_search = 'name = "x"\n[search]\npatience = 7\n'
-    assert "search.patience=40" not in recipe_edits(file_search, [])
+    assert "search.patience=80" not in recipe_edits(file_search, [])
     assert recipe_edits("not = [valid", []) == []  # the scenario's own loading reports a broken file
 
 

@@ -37,10 +37,10 @@ AGREED_MIN = 1.0
 #: scenario file and ``--set`` leave it open: rank the feasible gaits by how well they keep the
 #: person's pattern (``preserve``) and how little they move the curves (``change``); start with a
 #: smaller step (0.06 of each bound's range, against the single prediction's 0.15), so that what the
-#: walk barely feels is not scattered at the start; stop on 1 % in 40 generations or at 5 minutes,
-#: so 5 seeds fit 30 minutes on 2 cores.
+#: walk barely feels is not scattered at the start; stop on 1 % in 80 generations or at 5 minutes,
+#: so 5 seeds fit 30 minutes on 2 cores (a longer window narrowed the seeds' spread: docs/prediction.md).
 RECIPE = {"objective.secondary.preserve": "1", "objective.secondary.change": "0.1", "search.sigma0": "0.06",
-          "search.patience": "40", "search.max_minutes": "5"}
+          "search.patience": "80", "search.max_minutes": "5"}
 _SECONDARY = "objective.secondary."
 
 
