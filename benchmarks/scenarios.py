@@ -34,7 +34,7 @@ from gaitpredict.scenarios import files
 from gaitpredict.sim import realism
 from gaitpredict.sim.realism import body_weight_n
 from gaitpredict.sim.reference import reference_qpos_qvel
-from gaitpredict.sim.rollout import Rollout
+from gaitpredict.sim.rollout import Rollout, heading_yaw
 from gaitpredict.sim.simulator import Simulator
 from machine import machine, walk_15_cycles_s
 
@@ -67,19 +67,25 @@ def hip_height_difference_cm(model, qpos: np.ndarray) -> float:
 
 
 def walk_measures(rollout: Rollout, body_weight_n: float, scored: int) -> dict | None:
-    """Push-off and stride of the scored cycles: each foot's peak forward (propulsive) ground force
-    (body weights), the right ankle's peak plantarflexion (deg), stride time (s), forward speed (m/s)."""
+    """Push-off and stride of the scored cycles: each foot's peak propulsive ground force (along the
+    pelvis heading, body weights), the right ankle's peak plantarflexion (deg), stride time (s), and
+    speed (m/s: the pelvis's straight-line horizontal distance over the scored cycles' duration;
+    a walk that turns is measured along its own path, not along x)."""
     b = rollout.cycle_bounds()[-scored:]
     if not b:
         return None
     ankle = 7 + C.ACTUATED.index("ankle_angle_r")
     span = (b[-1][1] - b[0][0]) * rollout.dt_s
-    return {"propulsive_peak_r_bw": round(float(np.mean([rollout.grf_n[a:e, 0, 0].max() for a, e in b])) / body_weight_n, 3),
-            "propulsive_peak_l_bw": round(float(np.mean([rollout.grf_n[a:e, 1, 0].max() for a, e in b])) / body_weight_n, 3),
+    yaw = heading_yaw(rollout.qpos)
+    # the pelvis forward axis on the floor is (cos yaw, 0, -sin yaw) (x forward, y up, z to the right)
+    forward = rollout.grf_n[:, :, 0] * np.cos(yaw)[:, None] - rollout.grf_n[:, :, 2] * np.sin(yaw)[:, None]
+    moved = rollout.qpos[b[-1][1], [0, 2]] - rollout.qpos[b[0][0], [0, 2]]
+    return {"propulsive_peak_r_bw": round(float(np.mean([forward[a:e, 0].max() for a, e in b])) / body_weight_n, 3),
+            "propulsive_peak_l_bw": round(float(np.mean([forward[a:e, 1].max() for a, e in b])) / body_weight_n, 3),
             "ankle_r_peak_plantarflexion_deg": round(float(np.mean([-np.degrees(rollout.qpos[a:e, ankle].min())
                                                                     for a, e in b])), 2),
             "stride_s": round(span / len(b), 3),
-            "speed_m_s": round(float(rollout.qpos[b[-1][1], 0] - rollout.qpos[b[0][0], 0]) / span, 3)}
+            "speed_m_s": round(float(np.hypot(*moved)) / span, 3)}
 
 
 def baseline() -> tuple[dict, np.ndarray]:
@@ -88,7 +94,8 @@ def baseline() -> tuple[dict, np.ndarray]:
     sim, ref = Simulator(), E.load_reference("C0-1")
     r = sim.run(ref, cycles=15, policy=E.load_policy("shipped"))
     real = realism.summary(r, ref, threshold_n=sim.cfg.contact_threshold_n, skip=5, model=sim.model)
-    return walk_measures(r, body_weight_n(sim.model), 10) | {"realism": real["mean"]}, compensation.cycle_coordinates(r, 12)
+    return (walk_measures(r, body_weight_n(sim.model), 10) | {"realism": real["mean"], "turn_deg": round(realism.turn_deg(r), 1)},
+            compensation.cycle_coordinates(r, 12))
 
 
 def summary(name: str, run_dir: Path, wall_s: float, normal: tuple[dict, np.ndarray]) -> dict:
@@ -117,6 +124,7 @@ def summary(name: str, run_dir: Path, wall_s: float, normal: tuple[dict, np.ndar
         "generations": pred["generations"], "evaluations": pred["evaluations"], "search_wall_s": pred["search_wall_s"],
         "command_wall_s": None if np.isnan(wall_s) else round(wall_s, 1),
         "realism": {k2: pred["realism"].get(k2) for k2 in ("human_like", "mean", "checks")},
+        "turn_deg": None if not bounds else round(realism.turn_deg(rollout), 1),
         "right_hip_above_left_cm": hips,
         "walk": walk_measures(rollout, body_weight_n(model), cfg.scenario.objective.scored_cycles),
         "walk_without_condition": normal[0], "compensation_cycle": k + 1, "compensations": comp,
@@ -124,14 +132,14 @@ def summary(name: str, run_dir: Path, wall_s: float, normal: tuple[dict, np.ndar
     }
 
 
-def _row(name, walked, cons, rob, m, walk, human, search) -> str:
+def _row(name, walked, cons, rob, m, walk, turn, human, search) -> str:
     def f(k, fmt="{:.1f}"):
         return fmt.format(m[k]) if m.get(k) is not None else "-"
     push = f"{walk['propulsive_peak_r_bw']:.2f} / {walk['propulsive_peak_l_bw']:.2f}" if walk else "-"
     return (f"| {name} | {walked} | {cons} | {rob} | {f('flight_pct')} | {f('double_support_pct')} | "
             f"{f('stance_r_pct', '{:.0f}')} / {f('stance_l_pct', '{:.0f}')} | {f('grf_p95_bw', '{:.2f}')} | {push} | "
             f"{f('onsets_r')} / {f('onsets_l')} | {f('step_length_asym_pct')} | {f('speed_m_s', '{:.2f}')} | "
-            f"{human} | {search} |")
+            f"{'-' if turn is None else f'{turn:.0f}'} | {human} | {search} |")
 
 
 def table() -> str:
@@ -139,19 +147,20 @@ def table() -> str:
     walk without a condition."""
     rows = ["| scenario | walked | constraints (mean of the scored cycles) | robustness: walked / constraints held | "
             "flight % | double support % | stance R / L % | GRF p95 BW | push-off R / L BW | "
-            "contact onsets per stride R / L | step length asymmetry % | speed m/s | human-like | "
-            "generations / search time |", "|" + "---|" * 14]
+            "contact onsets per stride R / L | step length asymmetry % | speed m/s | turn (deg) | human-like | "
+            "generations / search time |", "|" + "---|" * 15]
     results = [json.loads(p.read_text()) for p in sorted(OUT.glob("*.json"))]
     if results:
         normal = results[0]["walk_without_condition"]
-        rows.append(_row("no condition (C0-1)", "15 of 15", "-", "-", normal["realism"], normal, "-", "-"))
+        rows.append(_row("no condition (C0-1)", "15 of 15", "-", "-", normal["realism"], normal, normal.get("turn_deg"),
+                         "-", "-"))
     for d in results:
         cons = "; ".join(f"{c['description']}: {c['mean_scored']:.1f} {'met' if c['violation'] == 0 else 'NOT met'}"
                          if c["mean_scored"] is not None else f"{c['description']}: not scored" for c in d["constraints"])
         r = d["robustness"]
         rows.append(_row(f"`{d['scenario']}`", d["walked"], cons or "none",
                          f"{r['walked']}/{r['n']} / {r['constraints_held']}", d["realism"]["mean"] or {}, d.get("walk"),
-                         "yes" if d["realism"]["human_like"] else "no",
+                         d.get("turn_deg"), "yes" if d["realism"]["human_like"] else "no",
                          f"{d['generations']} / {d['search_wall_s']:.0f} s"))
     return "\n".join(rows)
 
@@ -171,8 +180,11 @@ def main() -> None:
         run_dir = Path(args.runs) / name
         probe = walk_15_cycles_s()  # the searches' budgets are wall time: how fast the machine was
         wall = run(name, run_dir)
-        write_json(OUT / f"{name}.json", summary(name, run_dir, wall, normal) | {
-            "machine": machine(walk_15_cycles_s=probe)})
+        done = OUT / f"{name}.json"
+        if np.isnan(wall) and done.is_file():  # a finished run summarised again keeps its time and machine
+            old = json.loads(done.read_text())
+            wall, probe = old.get("command_wall_s") or wall, old.get("machine", {}).get("walk_15_cycles_s", probe)
+        write_json(done, summary(name, run_dir, wall, normal) | {"machine": machine(walk_15_cycles_s=probe)})
         print(f"{name}: {OUT / f'{name}.json'}", flush=True)
 
 

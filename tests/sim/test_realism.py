@@ -78,3 +78,16 @@ def test_grf_shape_correlates_with_the_measured_curve_only_when_it_looks_like_it
     shifted = realism.cycle_measures(synthetic_walk(stance=0.3))
     assert np.mean([r["grf_corr_r"] for r in good]) > 0.8
     assert np.mean([r["grf_corr_r"] for r in shifted]) < np.mean([r["grf_corr_r"] for r in good]) - 0.2
+
+
+def test_turn_is_the_largest_change_of_direction_over_the_walk():
+    r = synthetic_walk(cycles=6)
+    assert realism.turn_deg(r) == pytest.approx(0.0, abs=1e-9)  # straight along x
+    t = np.arange(r.steps) * DT
+    # turn 20 deg a cycle for the first 2 s, then walk straight: a turn the last cycles alone miss
+    yaw = np.radians(20.0 * np.minimum(t, 2.0))
+    r.qpos[:, 3], r.qpos[:, 5] = np.cos(yaw / 2), np.sin(yaw / 2)  # rotation about the vertical (y)
+    assert realism.turn_deg(r) == pytest.approx(40.0, abs=0.1)  # from the first cycle's start (the walk's, phase 0)
+    assert realism.summary(r)["worst"]["turn_deg"] == pytest.approx(40.0, abs=0.1)
+    r.heel_strikes_s["r"] = []
+    assert realism.turn_deg(r) is None

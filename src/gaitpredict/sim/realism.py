@@ -19,6 +19,10 @@ ground force exceeds ``SimConfig.contact_threshold_n``:
   lengths (a step ends at a heel strike);
 - ``speed_m_s``: pelvis progression over the cycle's duration.
 
+Over the whole walk, ``turn_deg``: the largest change of walking direction (the pelvis heading at
+each right heel strike) from the start of the first cycle (a gait-lab walk goes straight; reported
+in ``worst``, no limit).
+
 Joint RMS at matched phase compares the mean simulated cycle with the reference curves at the same
 phase (per coordinate, deg). ``summary`` aggregates the cycles (worst and mean) and checks the limits
 of a human-like walk (``LIMITS``).
@@ -33,6 +37,7 @@ import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.model import skeleton
+from gaitpredict.sim.rollout import heading_yaw
 
 SAMPLES = 101
 #: Longest contact loss counted as a break rather than a bounce (s).
@@ -170,6 +175,16 @@ def joint_rms_deg(rollout, curves, skip: int = 0) -> dict[str, float] | None:
     return {name: float(e) for name, e in zip(C.ACTUATED, err)}
 
 
+def turn_deg(rollout) -> float | None:
+    """Largest change of walking direction (deg) at any right heel strike of the walk from the
+    start of its first cycle; None without a completed cycle."""
+    bounds = rollout.cycle_bounds()
+    if not bounds:
+        return None
+    yaw = np.unwrap(heading_yaw(rollout.qpos[[bounds[0][0]] + [b for _, b in bounds]]))
+    return float(np.degrees(np.abs(yaw - yaw[0]).max()))
+
+
 def summary(rollout, curves=None, *, threshold_n: float = 20.0, skip: int = 2, model=None,
             subject: str = "built-in") -> dict:
     """Per-cycle measures (after the first ``skip`` cycles, the start's transient), their worst
@@ -196,6 +211,9 @@ def summary(rollout, curves=None, *, threshold_n: float = 20.0, skip: int = 2, m
         out["joint_rms_deg"] = {k: round(v, 3) for k, v in rms.items()}
         worst["joint_rms_mean_deg"] = float(np.mean(list(rms.values())))
         worst["joint_rms_max_deg"] = float(np.max(list(rms.values())))
+    turn = turn_deg(rollout)
+    if turn is not None:
+        worst["turn_deg"] = turn
     out["worst"] = {k: ([round(x, 4) for x in v] if isinstance(v, list) else round(v, 4)) for k, v in worst.items()}
     checks = {}
     for k, (kind, lim) in LIMITS.items():
