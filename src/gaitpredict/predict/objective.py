@@ -29,7 +29,7 @@ from gaitpredict import coordinates as C
 from gaitpredict.config import NON_NEGATIVE, at_least, checked, name_in
 from gaitpredict.errors import ConfigError
 from gaitpredict.sim import layout
-from gaitpredict.sim.rollout import Rollout, heading_yaw
+from gaitpredict.sim.rollout import Rollout
 
 #: What a constraint measures in each scored cycle.
 MEASURES = ("peak", "minimum", "range")
@@ -86,11 +86,10 @@ def heading(r: Rollout, *, tolerance_deg_per_cycle: float = 1.0, last: int = 10)
     """Turning beyond a tolerance: mean change of walking direction per cycle (deg) over the scored
     cycles, minus ``tolerance_deg_per_cycle``, at least 0. Keeps predictions walking straight, as
     in the gait lab (a 15-cycle walk otherwise may curve away)."""
-    bounds = r.cycle_bounds()[-int(last):]
-    if not bounds:
+    yaw = r.cycle_headings_deg(last)
+    if yaw.size == 0:
         return 0.0
-    yaw = np.degrees(np.unwrap(heading_yaw(r.qpos[[bounds[0][0]] + [b for _, b in bounds]])))
-    return float(max(abs(yaw[-1] - yaw[0]) / len(bounds) - tolerance_deg_per_cycle, 0.0))
+    return float(max(abs(yaw[-1] - yaw[0]) / (yaw.size - 1) - tolerance_deg_per_cycle, 0.0))
 
 
 def _scored_grf(r: Rollout, last: int) -> np.ndarray:

@@ -37,7 +37,6 @@ import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.model import skeleton
-from gaitpredict.sim.rollout import heading_yaw
 
 SAMPLES = 101
 #: Longest contact loss counted as a break rather than a bounce (s).
@@ -178,11 +177,8 @@ def joint_rms_deg(rollout, curves, skip: int = 0) -> dict[str, float] | None:
 def turn_deg(rollout) -> float | None:
     """Largest change of walking direction (deg) at any right heel strike of the walk from the
     start of its first cycle; None without a completed cycle."""
-    bounds = rollout.cycle_bounds()
-    if not bounds:
-        return None
-    yaw = np.unwrap(heading_yaw(rollout.qpos[[bounds[0][0]] + [b for _, b in bounds]]))
-    return float(np.degrees(np.abs(yaw - yaw[0]).max()))
+    yaw = rollout.cycle_headings_deg()
+    return None if yaw.size == 0 else float(np.abs(yaw - yaw[0]).max())
 
 
 def summary(rollout, curves=None, *, threshold_n: float = 20.0, skip: int = 2, model=None,

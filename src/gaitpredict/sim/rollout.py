@@ -51,6 +51,15 @@ class Rollout:
         idx = [max(i, 0) for i in idx]
         return [(a, b) for a, b in zip(idx[:-1], idx[1:]) if b > a]
 
+    def cycle_headings_deg(self, last: int | None = None) -> np.ndarray:
+        """Walking direction (deg, unwrapped) at the start of the first of the last ``last``
+        completed cycles (all of them when None) and at the end of each; empty without one."""
+        bounds = self.cycle_bounds()
+        bounds = bounds[-int(last):] if last is not None else bounds
+        if not bounds:
+            return np.empty(0)
+        return np.degrees(np.unwrap(heading_yaw(self.qpos[[bounds[0][0]] + [b for _, b in bounds]])))
+
     def save(self, path) -> None:
         np.savez_compressed(path, __kind__=np.array("Rollout"), qpos=self.qpos, grf=self.grf_vertical_n,
                             scalars=np.array([self.start_phase, self.period_s, self.dt_s, self.cycles_completed,
