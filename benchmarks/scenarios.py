@@ -178,12 +178,13 @@ def main() -> None:
     normal = baseline()
     for name in args.only or files.builtin_names():
         run_dir = Path(args.runs) / name
-        probe = walk_15_cycles_s()  # the searches' budgets are wall time: how fast the machine was
-        wall = run(name, run_dir)
         done = OUT / f"{name}.json"
-        if np.isnan(wall) and done.is_file():  # a finished run summarised again keeps its time and machine
-            old = json.loads(done.read_text())
-            wall, probe = old.get("command_wall_s") or wall, old.get("machine", {}).get("walk_15_cycles_s", probe)
+        old = json.loads(done.read_text()) if (run_dir / "report.html").is_file() and done.is_file() else {}
+        if "machine" in old:  # a finished run summarised again keeps its recorded time and machine
+            wall, probe = old["command_wall_s"] or float("nan"), old["machine"]["walk_15_cycles_s"]
+        else:
+            probe = walk_15_cycles_s()  # the searches' budgets are wall time: how fast the machine was
+            wall = run(name, run_dir)
         write_json(done, summary(name, run_dir, wall, normal) | {"machine": machine(walk_15_cycles_s=probe)})
         print(f"{name}: {OUT / f'{name}.json'}", flush=True)
 
