@@ -6,7 +6,10 @@ benchmarks/results/criterion_noise.json: per share the ``preserve`` values (deg)
 against what a constant offset of 1 and 2 deg on one coordinate adds to ``preserve`` at that value
 (the quadratic cost of an RMS: about d^2 / (2 n p) for n coordinates at ``preserve`` p). Where the
 second is below the first, the criterion cannot see such an offset, and searches with different
-seeds settle anywhere within it.
+seeds settle anywhere within it. Per share it also gives the spread of the moved candidates' mean
+scored cycles on each coordinate the several-seeds target checks (RMS around their mean, as
+``predict.seeds.consensus`` measures seeds): how far apart candidates a search cannot tell apart
+walk, the floor under any spread between seeds.
 
 Run: .venv/bin/python benchmarks/criterion_noise.py --run runs/seeds-bench/seed-1 [--draws 8]
 """
@@ -25,7 +28,9 @@ from gaitpredict import coordinates as C
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.run import load_config
+from gaitpredict.predict.seeds import mean_scored_cycle
 from gaitpredict.rundir import write_json
+from seeds import CHECKED
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -44,25 +49,37 @@ def main() -> None:
     low, high = (np.asarray(b) for b in scenario.space.bounds())
     rng = np.random.default_rng(0)
 
-    def preserve(v: np.ndarray) -> float | None:
+    checked = [c.name for c in scenario.space.coordinates] + [n for n in CHECKED if n not in
+                                                            {c.name for c in scenario.space.coordinates}]
+
+    def preserve(v: np.ndarray) -> tuple[float | None, np.ndarray | None]:
         r = ctx.simulate(v)
         if r.cycles_completed < scenario.objective.cycles:
-            return None
-        return O.preserve(r, reference=ctx.reference_cycle, exclude=scenario.objective.constrained,
-                          last=scenario.objective.scored_cycles)
+            return None, None
+        return (O.preserve(r, reference=ctx.reference_cycle, exclude=scenario.objective.constrained,
+                           last=scenario.objective.scored_cycles), mean_scored_cycle(r, scenario.objective.scored_cycles))
 
-    at = preserve(vector)
+    at = preserve(vector)[0]
     rows = []
     for share in args.shares:
-        values = [preserve(vector + share * (high - low) * rng.standard_normal(vector.size)) for _ in range(args.draws)]
-        walked = [v for v in values if v is not None]
-        rows.append({"share_of_range": share, "preserve_deg": [None if v is None else round(v, 4) for v in values],
-                     "walked": len(walked), "std_deg": round(float(np.std(walked)), 4) if len(walked) > 1 else None})
+        draws = [preserve(vector + share * (high - low) * rng.standard_normal(vector.size)) for _ in range(args.draws)]
+        walked = [v for v, _ in draws if v is not None]
+        row = {"share_of_range": share, "preserve_deg": [None if v is None else round(v, 4) for v, _ in draws],
+               "walked": len(walked), "std_deg": round(float(np.std(walked)), 4) if len(walked) > 1 else None}
+        cycles = np.stack([c for _, c in draws if c is not None]) if len(walked) > 1 else None
+        if cycles is not None:
+            row["mean_cycle_spread"] = {}
+            for name in checked:
+                j, k = C.COORDINATES.index(name), (100.0 if name in C.TRANSLATIONS else 180.0 / np.pi)
+                x = cycles[:, :, j]
+                row["mean_cycle_spread"][name] = round(float(np.sqrt(np.mean((x - x.mean(axis=0)) ** 2)) * k), 3)
+        rows.append(row)
     n = sum(1 for name in C.COORDINATES if name in C.ANGLES and name not in scenario.objective.constrained)
     result = {
         "what": f"preserve (deg) of the prediction in {run} ({scenario.name}) and of candidates moved from it by "
                 "share x (bound range) x N(0, 1) per parameter; the offset cost is what a constant offset on one of "
-                f"the {n} preserved angles adds to preserve there (d^2 / (2 n p))",
+                f"the {n} preserved angles adds to preserve there (d^2 / (2 n p)); mean_cycle_spread: RMS of the walked "
+                "candidates' mean scored cycles around their mean (deg; cm for pelvis_ty), as between seeds",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "command": f"python benchmarks/criterion_noise.py --run {run} --draws {args.draws}",
         "preserve_at_prediction_deg": round(at, 4) if at is not None else None,
