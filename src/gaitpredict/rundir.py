@@ -141,11 +141,11 @@ def write_run_info(run_dir: str | Path, *, problem_sha256: str, versions: dict[s
     return write_json(Path(run_dir) / "run.json", info)
 
 
-def recorded_problem(run_dir: str | Path) -> str | None:
-    """The problem hash ``run.json`` records (None without one)."""
+def recorded(run_dir: str | Path, key: str = "problem_sha256") -> str | None:
+    """The field ``key`` of ``run.json`` (by default the problem hash; None without one)."""
     path = Path(run_dir) / "run.json"
     data = read_json(path) if path.is_file() else {}
-    return data.get("problem_sha256") if isinstance(data, dict) else None
+    return data.get(key) if isinstance(data, dict) else None
 
 
 class CsvLog:

@@ -161,3 +161,35 @@ def test_kill_and_resume_loses_at_most_one_generation(tmp_path, zero_policy):
     assert a["vector"] == b["vector"] and a["objective"] == b["objective"]
     rows = (killed / "generations.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == [str(g) for g in range(1, 9)]
+
+
+def test_a_run_records_its_policy_weights_and_resumes_on_no_others(tmp_path, monkeypatch, capsys):
+    """The shipped policy's file digest is in run.json and prediction.json; once the shipped file is
+    another (a newer version), resuming the run is refused with one line instead of mixing the two."""
+    from gaitpredict.cli import main
+    from gaitpredict.data.subjects import file_sha256
+    from gaitpredict.policy import mlp
+
+    shipped = tmp_path / "shipped.npz"
+    write_zero_policy(shipped)
+    monkeypatch.setattr(mlp, "SHIPPED", shipped)
+    monkeypatch.setattr(E, "SHIPPED", shipped)
+    run = tmp_path / "run"
+    small = ["--set", "search.popsize=4", "--set", "cycles=2", "--set", "scored_cycles=2", "--no-robustness",
+             "--no-report", "--executor", "serial"]
+    assert main(["predict", "--run-dir", str(run), "--set", "search.max_generations=1", *small]) == 0
+    digest = file_sha256(shipped)
+    assert json.loads((run / "run.json").read_text())["policy_file_sha256"] == digest
+    pred = json.loads((run / "prediction.json").read_text())
+    assert pred["policy"] == "shipped" and pred["policy_file_sha256"] == digest
+    capsys.readouterr()
+    np.savez(shipped, **dict(np.load(shipped, allow_pickle=False)), extra=np.zeros(1))  # other bytes, same weights
+    assert file_sha256(shipped) != digest
+    resumed = ["predict", "--resume", str(run), "--set", "search.max_generations=2", "--no-robustness", "--no-report",
+               "--executor", "serial"]
+    for command in (resumed, ["robustness", str(run), "--n", "2", "--executor", "serial"]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "started with policy 'shipped' of sha256" in err and "start a new run" in err
+    assert json.loads((run / "prediction.json").read_text()) == pred  # nothing was changed
+    assert not (run / "robustness.json").exists()

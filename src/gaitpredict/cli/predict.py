@@ -174,10 +174,11 @@ def _robustness_line(rb: dict) -> str:
 
 def cmd_robustness(args) -> int:
     from gaitpredict.predict.robustness import robustness
-    from gaitpredict.predict.run import load_config
+    from gaitpredict.predict.run import check_policy, load_config
     from gaitpredict.rundir import check_writable
 
     cfg = load_config(Path(args.run))  # a bad run fails before any simulation
+    check_policy(Path(args.run), cfg)
     args.workers = cfg.workers if args.workers is None else args.workers
     args.address = cfg.ray_address if args.address is None else args.address
     check_writable(Path(args.run))

@@ -11,7 +11,7 @@ from gaitpredict.config import Rule, between, checked, one_of
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.curves.modification import ModificationSpace, clip_offsets, stiff_knee
 from gaitpredict.errors import GaitError
-from gaitpredict.policy.mlp import NumpyPolicy, shipped_policy
+from gaitpredict.policy.mlp import SHIPPED, NumpyPolicy, shipped_policy
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.compensation import cycle_variation, reference_cycle
 from gaitpredict.sim import layout
@@ -102,6 +102,20 @@ def policy_digest(spec: str) -> str:
         return ""
     try:
         return file_sha256(Path(spec))
+    except OSError:
+        return ""
+
+
+def loaded_policy_sha256(spec: str, subject: str = "built-in") -> str:
+    """The sha256 of the policy file ``spec`` loads for ``subject``, the shipped file included (""
+    for a file that cannot be read: loading it says why). A prediction records it, so its figures
+    name the weights that made them, and a run is not resumed on other weights."""
+    from gaitpredict.data.subjects import file_sha256
+
+    if spec == SUBJECT_POLICY:
+        spec = resolve_policy(spec, subject)[0]
+    try:
+        return file_sha256(SHIPPED if spec == "shipped" else Path(spec))
     except OSError:
         return ""
 

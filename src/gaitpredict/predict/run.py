@@ -38,7 +38,7 @@ from gaitpredict.rundir import (
     atomic_path,
     problem_hash,
     progress_bar,
-    recorded_problem,
+    recorded,
     write_json,
     write_run_info,
 )
@@ -182,8 +182,10 @@ class PredictionRun:
     def write_run_info(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         write_json(self.run_dir / "config.json", config_util.to_dict(self.cfg))
+        scen = self.cfg.scenario
         write_run_info(self.run_dir, problem_sha256=problem_of(self.cfg), versions={"cma": cma.__version__},
-                       parameters=self.space.size, labels=self.space.labels())
+                       parameters=self.space.size, labels=self.space.labels(),
+                       policy_file_sha256=E.loaded_policy_sha256(scen.policy, scen.sim.model.subject))
 
     # the loop --------------------------------------------------------------------------------
     def search(self, executor, *, resume: bool = False, progress: bool = True,
@@ -332,7 +334,8 @@ class PredictionRun:
         objective, final = scen.objective, E.summarise(rollout, ctx, vector)
         best = st.best_summary
         pred = {
-            "scenario": scen.name, "title": scen.title,
+            "scenario": scen.name, "title": scen.title, "policy": scen.policy,
+            "policy_file_sha256": E.loaded_policy_sha256(scen.policy, scen.sim.model.subject),
             "objective": best.get("objective", st.best_objective), "objective_reevaluated": again["objective"],
             "fitness": st.best_objective, "reproduced": reproduced, "stop": st.stop,
             "secondary": best.get("secondary"), "secondary_reevaluated": again["secondary"],
@@ -377,7 +380,23 @@ def load_config(run_dir: Path) -> PredictConfig:
 
 
 def check_problem(run_dir: Path, cfg: PredictConfig) -> None:
-    """A one-line error unless ``cfg`` is the problem the run in ``run_dir`` was started on."""
-    if recorded_problem(run_dir) != problem_of(cfg):
+    """A one-line error unless ``cfg`` is the problem the run in ``run_dir`` was started on, with the
+    policy weights it was started with (``check_policy``)."""
+    if recorded(run_dir) != problem_of(cfg):
         raise GaitError(f"{Path(run_dir) / 'config.json'}: does not describe the problem this run was started on "
                         f"(run.json records another; edited by hand?); nothing was changed")
+    check_policy(run_dir, cfg)
+
+
+def check_policy(run_dir: Path, cfg: PredictConfig) -> None:
+    """A one-line error when the policy ``cfg`` names is no longer the file the run was started with
+    (the shipped policy of another version). A policy file the config names with its digest is
+    checked as it loads; runs recorded before ``run.json`` held the digest are not checked."""
+    was = recorded(run_dir, "policy_file_sha256")
+    if not was or cfg.scenario.policy_sha256:
+        return
+    now = E.loaded_policy_sha256(cfg.scenario.policy, cfg.scenario.sim.model.subject)
+    if now != was:
+        raise GaitError(f"{run_dir}: started with policy '{cfg.scenario.policy}' of sha256 {was[:12]}..., which is now "
+                        f"{now[:12] or 'unreadable'}... (another version): continued or re-simulated, the run would mix "
+                        "the two policies' results; start a new run")
