@@ -96,14 +96,7 @@ def resolve_policy(spec: str, subject: str = "built-in") -> tuple[str, str | Non
 def policy_digest(spec: str) -> str:
     """The sha256 of the policy file ``spec`` names ("" for "shipped" or a file that cannot be read:
     loading it says why)."""
-    from gaitpredict.data.subjects import file_sha256
-
-    if spec in ("shipped", SUBJECT_POLICY):
-        return ""
-    try:
-        return file_sha256(Path(spec))
-    except OSError:
-        return ""
+    return "" if spec in ("shipped", SUBJECT_POLICY) else loaded_policy_sha256(spec)
 
 
 def loaded_policy_sha256(spec: str, subject: str = "built-in") -> str:
