@@ -1,9 +1,12 @@
 """Simulation speed: a 15-cycle simulation with a policy in the loop vs bare mj_step.
 
 Writes benchmarks/results/simulate.json. Run: .venv/bin/python benchmarks/simulate.py
-Figures are medians of repeated runs measured in one process, simulation and bare replay
-interleaved; the ratio to bare is the median of the ratios of each simulation to its own replay
-(the machine is shared: compare the ratios, not the absolute times).
+Figures are medians of repeated runs measured in one process, simulation and bare replays
+interleaved; a ratio to bare is the median of the ratios of each simulation to its own replay
+(the machine is shared: compare the ratios, not the absolute times). Two replays of the same
+servo targets: one ``mujoco.mj_step`` call per physics step from Python, and the whole run stepped
+in C by ``mujoco.rollout`` (recording every step's state, as the simulator does): the second is the
+floor, physics and nothing else.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.curves.modification import stiff_knee
@@ -73,9 +77,10 @@ def one_simulation(seed: int = 0, record: list | None = None, replay: list | Non
     return time.perf_counter() - t0, r.steps, r.steps * r.dt_s
 
 
-def bare_stepping(seed: int) -> float:
-    """The same run replayed as bare mj_step calls: same model, same start, same controls (so the
-    same trajectory and contacts), no policy, events or logging."""
+def bare_stepping(seed: int) -> tuple[float, float]:
+    """The same run replayed as bare mj_step calls (same model, start and controls, so the same
+    trajectory and contacts; no policy, events or logging): the wall time of one ``mj_step`` call
+    per physics step from Python, and of the whole run stepped in C by ``mujoco.rollout``."""
     actions: list = []
     one_simulation(seed, record=actions)
     lo, _ = _SPACE.bounds()
@@ -90,22 +95,39 @@ def bare_stepping(seed: int) -> float:
         sim.steps = k * sub
         sim.controls(c, ctrl[k * sub:(k + 1) * sub])
     m, d = sim.model, sim.data
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, start, spec)
+    warm = d.qacc_warmstart.copy()
     t0 = time.perf_counter()
     for row in ctrl:
         d.ctrl[:] = row
         mujoco.mj_step(m, d)
-    return time.perf_counter() - t0
+    python_s = time.perf_counter() - t0
+    end = np.empty_like(start)
+    mujoco.mj_getState(m, d, end, spec)
+    states = np.empty((1, len(ctrl), start.size))
+    sensors = np.empty((1, len(ctrl), m.nsensordata))
+    t0 = time.perf_counter()
+    rollout.rollout(m, mujoco.MjData(m), start[None], ctrl[None], initial_warmstart=warm[None], state=states,
+                    sensordata=sensors)
+    c_s = time.perf_counter() - t0
+    if not np.array_equal(states[0, -1], end):
+        raise SystemExit("the replay stepped in C does not reproduce the Python replay")
+    return python_s, c_s
 
 
 def main() -> None:
     one_simulation()  # warm caches (curve tables, model)
-    runs, bare, replayed = [], [], []
+    runs, bare, bare_c, replayed = [], [], [], []
     for k in range(REPEATS):  # interleaved, so a drift of the shared machine's speed hits all alike
         actions: list = []
         one_simulation(k, record=actions)
         runs.append(one_simulation(k))
         replayed.append(one_simulation(k, replay=actions)[0])
-        bare.append(bare_stepping(k))
+        python_s, c_s = bare_stepping(k)
+        bare.append(python_s)
+        bare_c.append(c_s)
     obs = _SIM.observe()
     n_alone = 2000
     t0 = time.perf_counter()
@@ -126,7 +148,8 @@ def main() -> None:
     result = {
         "what": "15-cycle simulation of a stiff-knee candidate (modified C0-1 curves, table rebuilt) with the "
                 f"{_POLICY_NAME} at 31.25 Hz, physics 500 Hz, events and logging on; "
-                "bare = the same run replayed as plain mj_step calls (same model, start and controls)",
+                "bare = the same run replayed as plain mj_step calls (same model, start and controls), one call "
+                "per physics step from Python; bare_c = the same replay stepped in C by mujoco.rollout",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
         "repeats": REPEATS,
         "physics_steps": nstep,
@@ -135,13 +158,15 @@ def main() -> None:
         "real_time_factor": round(simulated / wall, 1),
         "bare_mj_step_s_median": round(statistics.median(bare), 4),
         "ratio_to_bare": round(statistics.median(r[0] / b for r, b in zip(runs, bare)), 3),
+        "bare_c_s_median": round(statistics.median(bare_c), 4),
+        "ratio_to_bare_c": round(statistics.median(r[0] / b for r, b in zip(runs, bare_c)), 3),
         "policy_mlp_us_per_control_step": {
             "inside_the_loop": round((wall - statistics.median(replayed)) / (nstep // _SIM.cfg.control_substeps) * 1e6, 1),
             "alone": round(mlp_alone_us, 1)},
         "batched_2_cores": {"simulations": 8, "repeats": BATCH_REPEATS, "wall_s_median": round(batch_wall, 3),
                             "simulations_per_s": round(8 / batch_wall, 2),
                             "real_time_factor_total": round(8 * simulated / batch_wall, 1)},
-        "targets": {"real_time_factor_min": 40, "ratio_to_bare_max": 1.15},
+        "targets": {"real_time_factor_min": 80, "ratio_to_bare_max": 1.15},
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(result, indent=1) + "\n")
