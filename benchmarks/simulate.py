@@ -108,9 +108,9 @@ def bare_stepping(seed: int) -> tuple[float, float]:
     mujoco.mj_getState(m, d, end, spec)
     states = np.empty((1, len(ctrl), start.size))
     sensors = np.empty((1, len(ctrl), m.nsensordata))
+    scratch = mujoco.MjData(m)
     t0 = time.perf_counter()
-    rollout.rollout(m, mujoco.MjData(m), start[None], ctrl[None], initial_warmstart=warm[None], state=states,
-                    sensordata=sensors)
+    rollout.rollout(m, scratch, start[None], ctrl[None], initial_warmstart=warm[None], state=states, sensordata=sensors)
     c_s = time.perf_counter() - t0
     if not np.array_equal(states[0, -1], end):
         raise SystemExit("the replay stepped in C does not reproduce the Python replay")
