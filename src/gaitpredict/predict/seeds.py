@@ -7,6 +7,13 @@ mean cycles around that mean) against the predicted change (RMS of that mean aga
 reference cycle), the compensations every seed shows with the same sign, and which seed is the
 prediction (the best fitness: the secondary criterion when the scenario has one; ties, and runs
 without one, by ``preserve``, measured here on every seed).
+
+A seed's mean cycle is that of its prediction's scored cycles over ``walks`` walks from start
+phases spread evenly over +-``robust_jitter`` (the search's own walk, phase offset 0, among them
+when ``walks`` is odd). The walk is chaotic: candidates moved from a prediction by 0.03 % of each
+bound's range walk mean cycles up to about 1 deg apart (benchmarks/criterion_noise.json), so one
+walk's mean cycle mixes that noise into the spread between seeds; the mean of several walks is
+the gait the seed's curves predict.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import numpy as np
 
 from gaitpredict import coordinates as C
 from gaitpredict.errors import GaitError
+from gaitpredict.parallel.executors import SerialExecutor
 from gaitpredict.predict import evaluate as E
 from gaitpredict.predict import objective as O
 from gaitpredict.predict.compensation import compensations, cycle_coordinates, reference_cycle
@@ -103,38 +111,62 @@ def mean_scored_cycle(rollout: Rollout, scored: int) -> np.ndarray | None:
     return np.mean([cycle_coordinates(rollout, i) for i in range(max(n - scored, 0), n)], axis=0)
 
 
+def scored_cycle_task(ctx: E.Context, task: tuple) -> list | None:
+    """Worker entry point: ``(vector, phase_offset)`` -> the mean scored cycle of that walk (101 x 29,
+    as a list), None unless it walks every cycle."""
+    vector, offset = task
+    try:
+        r = ctx.simulate(np.asarray(vector, dtype=float), offset)
+    except (ValueError, FloatingPointError):  # a diverged walk
+        return None
+    mean = mean_scored_cycle(r, ctx.cfg.objective.scored_cycles) if r.cycles_completed == ctx.cfg.objective.cycles else None
+    return None if mean is None else mean.tolist()
+
+
 def _scale(name: str) -> tuple[float, str]:
     return (100.0, "cm") if name in C.TRANSLATIONS else (180.0 / np.pi, "deg")
 
 
-def consensus(run_dir: Path, *, choice: str = "best") -> dict:
+def consensus(run_dir: Path, *, choice: str = "best", walks: int = 1, executor=None) -> dict:
     """The consensus of a multi-seed run (module docstring), of each seed's best candidate, or with
     ``choice="first_feasible"`` of its first feasible one (what the search without a secondary
-    criterion predicts; re-simulated here); written to ``consensus.json`` (or
+    criterion predicts; re-simulated here), each seed's mean cycle over ``walks`` walks (simulated
+    on ``executor``, serially without one); written to ``consensus.json`` (or
     ``consensus_first_feasible.json``)."""
     run_dir = Path(run_dir)
     listing = read_listing(run_dir)
     seeds, dirs = listing["seeds"], [run_dir / d for d in listing["dirs"]]
     cfg, ctx = None, None
+    executor = executor or SerialExecutor()
     per_seed, cycles = [], []
     for seed, d in zip(seeds, dirs):
         cfg = load_config(d)
         pred = _prediction(d / "prediction.json")
         if choice == "best":
-            rollout = Rollout.load(d / "best_rollout.npz")
+            rollout, vector = Rollout.load(d / "best_rollout.npz"), pred["vector"]
         else:
             if pred.get("first_feasible") is None:
                 raise GaitError(f"{d / 'prediction.json'}: no feasible candidate was found")
+            vector = pred["first_feasible"]["vector"]
             ctx = ctx or E.Context(cfg.scenario)
-            rollout = ctx.simulate(np.array(pred["first_feasible"]["vector"]))
+            rollout = ctx.simulate(np.array(vector))
         scen = cfg.scenario
         ref = reference_cycle(E.load_reference(scen.reference, scen.sim.model.subject))
         mean = mean_scored_cycle(rollout, scen.objective.scored_cycles)
+        walked_too = None
+        if walks > 1 and mean is not None:
+            offsets = np.linspace(-cfg.robust_jitter, cfg.robust_jitter, walks)
+            tasks = [(vector, float(o)) for o in offsets]
+            means = executor.map(scored_cycle_task, tasks, setup=E.ContextSetup(scen))
+            means = [np.array(m) for m in means if m is not None]
+            walked_too = len(means)
+            mean = np.mean(means, axis=0) if means else mean
         preserve = O.preserve(rollout, reference=ref, exclude=scen.objective.constrained, last=scen.objective.scored_cycles)
         row = {"seed": seed, "dir": d.name, "objective": pred["objective"], "fitness": pred["fitness"],
                "secondary": pred.get("secondary"), "preserve_deg": preserve, "constraints_met": pred["constraints_met"],
                "cycles_completed": rollout.cycles_completed, "generations": pred["generations"],
-               "search_wall_s": pred["search_wall_s"], "stop": pred.get("stop", "")}
+               "search_wall_s": pred["search_wall_s"], "stop": pred.get("stop", ""),
+               "walks_walked": walked_too if walks > 1 else int(mean is not None)}
         if choice != "best":  # feasible, found at that generation after that search time
             g = pred["first_feasible"]["generation"]
             row.update(objective=0.0, fitness=0.0, secondary=None, constraints_met=True, generations=g,
@@ -144,7 +176,8 @@ def consensus(run_dir: Path, *, choice: str = "best") -> dict:
     target = cfg.scenario.objective.cycles
     walked = [i for i, c in enumerate(cycles) if c is not None and per_seed[i]["cycles_completed"] == target]
     best = min(range(len(per_seed)), key=lambda i: (i not in walked, per_seed[i]["fitness"], per_seed[i]["preserve_deg"]))
-    out = {"scenario": cfg.scenario.name, "choice": choice, "seeds": per_seed, "prediction_seed": per_seed[best]["seed"],
+    out = {"scenario": cfg.scenario.name, "choice": choice, "walks": walks, "seeds": per_seed,
+           "prediction_seed": per_seed[best]["seed"],
            "prediction_dir": per_seed[best]["dir"], "walked": len(walked),
            "feasible": sum(1 for s in per_seed if s["objective"] == 0.0), "coordinates": [], "agreed": []}
     if walked:
