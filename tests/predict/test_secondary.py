@@ -232,6 +232,7 @@ def test_each_seed_s_mean_cycle_can_be_that_of_several_walks_around_its_own(tmp_
     spread = {r["coordinate"]: r["spread"] for r in one["coordinates"]}
     assert any(abs(r["spread"] - spread[r["coordinate"]]) > 1e-6 for r in several["coordinates"])
 
+
 def test_the_first_feasible_candidate_of_a_ranked_search_is_the_plain_search_s_answer(tmp_path):
     """With a secondary criterion the search runs as without one until a candidate is feasible; the
     first feasible one, recorded, is what the search without the criterion predicts."""

@@ -8,12 +8,10 @@ reference cycle), the compensations every seed shows with the same sign, and whi
 prediction (the best fitness: the secondary criterion when the scenario has one; ties, and runs
 without one, by ``preserve``, measured here on every seed).
 
-A seed's mean cycle is that of its prediction's scored cycles over ``walks`` walks from start
-phases spread evenly over +-``robust_jitter`` (the search's own walk, phase offset 0, among them
-when ``walks`` is odd). The walk is chaotic: candidates moved from a prediction by 0.03 % of each
-bound's range walk mean cycles up to about 1 deg apart (benchmarks/criterion_noise.json), so one
-walk's mean cycle mixes that noise into the spread between seeds; the mean of several walks is
-the gait the seed's curves predict.
+A seed's mean cycle is that of its search's own walk, or with ``walks`` N that of N walks from
+start phases spread evenly over +-``robust_jitter`` (the search's own, phase offset 0, among them
+when N is odd): the check that the seeds' spread is between their gaits and not the noise of one
+chaotic walk (docs/prediction.md, benchmarks/seed_walks.py).
 """
 
 from __future__ import annotations
@@ -153,20 +151,19 @@ def consensus(run_dir: Path, *, choice: str = "best", walks: int = 1, executor=N
         scen = cfg.scenario
         ref = reference_cycle(E.load_reference(scen.reference, scen.sim.model.subject))
         mean = mean_scored_cycle(rollout, scen.objective.scored_cycles)
-        walked_too = None
-        if walks > 1 and mean is not None:
-            offsets = np.linspace(-cfg.robust_jitter, cfg.robust_jitter, walks)
-            tasks = [(vector, float(o)) for o in offsets]
-            means = executor.map(scored_cycle_task, tasks, setup=E.ContextSetup(scen))
-            means = [np.array(m) for m in means if m is not None]
-            walked_too = len(means)
+        walks_walked = int(rollout.cycles_completed == scen.objective.cycles)
+        if walks > 1:
+            tasks = [(vector, float(o)) for o in np.linspace(-cfg.robust_jitter, cfg.robust_jitter, walks)]
+            means = [np.array(m) for m in executor.map(scored_cycle_task, tasks, setup=E.ContextSetup(scen))
+                     if m is not None]
+            walks_walked = len(means)
             mean = np.mean(means, axis=0) if means else mean
         preserve = O.preserve(rollout, reference=ref, exclude=scen.objective.constrained, last=scen.objective.scored_cycles)
         row = {"seed": seed, "dir": d.name, "objective": pred["objective"], "fitness": pred["fitness"],
                "secondary": pred.get("secondary"), "preserve_deg": preserve, "constraints_met": pred["constraints_met"],
                "cycles_completed": rollout.cycles_completed, "generations": pred["generations"],
                "search_wall_s": pred["search_wall_s"], "stop": pred.get("stop", ""),
-               "walks_walked": walked_too if walks > 1 else int(mean is not None)}
+               "walks_walked": walks_walked}
         if choice != "best":  # feasible, found at that generation after that search time
             g = pred["first_feasible"]["generation"]
             row.update(objective=0.0, fitness=0.0, secondary=None, constraints_met=True, generations=g,
