@@ -207,10 +207,12 @@ def test_seeds_run_independent_searches_and_their_consensus(tmp_path, capsys):
     assert all(f["generations"] <= s["generations"] and f["objective"] == 0.0 for f, s in zip(first["seeds"], c["seeds"]))
 
 
-def test_each_seed_s_mean_cycle_can_be_that_of_several_walks_around_its_own(tmp_path):
+def test_each_seed_s_mean_cycle_can_be_that_of_several_walks_around_its_own(tmp_path, capsys):
     """``consensus(walks=N)`` averages each seed's scored cycles over walks from jittered start
-    phases; the middle walk (phase offset 0) is the search's own, and the others change the spread."""
+    phases; the middle walk (phase offset 0) is the search's own, and the others change the spread.
+    The consensus reports each seed's robustness."""
     from gaitpredict.cli import main
+    from gaitpredict.errors import GaitError
     from gaitpredict.predict.evaluate import Context
     from gaitpredict.predict.run import load_config
     from gaitpredict.predict.seeds import consensus, mean_scored_cycle, scored_cycle_task
@@ -219,9 +221,14 @@ def test_each_seed_s_mean_cycle_can_be_that_of_several_walks_around_its_own(tmp_
     run = tmp_path / "multi"
     assert main(["predict", "--scenario", "afo_right", "--seeds", "2", "--run-dir", str(run), "--set", "cycles=3",
                  "--set", "scored_cycles=2", "--set", "objective.heading.weight=0", "--set", "search.popsize=4",
-                 "--set", "search.max_generations=1", "--no-robustness", "--no-report", "--executor", "serial"]) == 0
+                 "--set", "search.max_generations=1", "--robustness-n", "3", "--no-report", "--executor", "serial"]) == 0
     one = json.loads((run / "consensus.json").read_text())
     assert one["walks"] == 1 and all(s["walks_walked"] == 1 for s in one["seeds"])
+    robust = [json.loads((run / s["dir"] / "robustness.json").read_text()) for s in one["seeds"]]
+    assert [s["robustness"] for s in one["seeds"]] == [{k: r[k] for k in ("n", "walked", "constraints_held")} for r in robust]
+    assert all(s["robustness"]["n"] == 3 for s in one["seeds"])
+    out = capsys.readouterr().out
+    assert "jittered start phases that walk every cycle and hold every constraint: seed 1 " in out
     several = consensus(run, walks=3)
     assert several["walks"] == 3 and all(0 <= s["walks_walked"] <= 3 for s in several["seeds"])
     seed = run / several["seeds"][0]["dir"]
@@ -231,6 +238,9 @@ def test_each_seed_s_mean_cycle_can_be_that_of_several_walks_around_its_own(tmp_
     assert np.array_equal(np.array(scored_cycle_task(ctx, (vector, 0.0))), own)
     spread = {r["coordinate"]: r["spread"] for r in one["coordinates"]}
     assert any(abs(r["spread"] - spread[r["coordinate"]]) > 1e-6 for r in several["coordinates"])
+    (run / one["seeds"][0]["dir"] / "robustness.json").write_text('{"n": "many"}')
+    with pytest.raises(GaitError, match="robustness.json: not a robustness record"):
+        consensus(run)
 
 
 def test_the_first_feasible_candidate_of_a_ranked_search_is_the_plain_search_s_answer(tmp_path):

@@ -165,6 +165,10 @@ def _print_consensus(c: dict) -> None:
               f"{'' if r['small'] else '  (seeds disagree)'}")
     for a in c["agreed"][:8]:
         print(f"  every seed: {a['text']}")
+    robust = [s for s in c["seeds"] if s.get("robustness")]
+    if robust:
+        print("  jittered start phases that walk every cycle and hold every constraint: " + ", ".join(
+            f"seed {s['seed']} {s['robustness']['constraints_held']}/{s['robustness']['n']}" for s in robust))
 
 
 def _robustness_line(rb: dict) -> str:

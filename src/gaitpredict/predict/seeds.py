@@ -164,6 +164,8 @@ def consensus(run_dir: Path, *, choice: str = "best", walks: int = 1, executor=N
                "cycles_completed": rollout.cycles_completed, "generations": pred["generations"],
                "search_wall_s": pred["search_wall_s"], "stop": pred.get("stop", ""),
                "walks_walked": walks_walked}
+        if choice == "best" and (d / "robustness.json").is_file():
+            row["robustness"] = _robustness(d / "robustness.json")
         if choice != "best":  # feasible, found at that generation after that search time
             g = pred["first_feasible"]["generation"]
             row.update(objective=0.0, fitness=0.0, secondary=None, constraints_met=True, generations=g,
@@ -197,6 +199,16 @@ def consensus(run_dir: Path, *, choice: str = "best", walks: int = 1, executor=N
         out["agreed"] = agreed_compensations([compensations(stack[s], ref) for s in range(len(walked))])
     write_json(run_dir / ("consensus.json" if choice == "best" else f"consensus_{choice}.json"), out)
     return out
+
+
+def _robustness(path: Path) -> dict:
+    """Of a seed's ``robustness.json``: how many of its jittered start phases walked every cycle and
+    held every constraint."""
+    rb = read_json(path)
+    keys = ("n", "walked", "constraints_held")
+    if not isinstance(rb, dict) or not all(isinstance(rb.get(k), int) for k in keys):
+        raise GaitError(f"{path}: not a robustness record (integers {', '.join(keys)} expected)")
+    return {k: rb[k] for k in keys}
 
 
 def _wall_at(log: Path, generation: int) -> float | None:
