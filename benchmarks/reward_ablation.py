@@ -2,17 +2,18 @@
 
 Every arm continues the shipped policy with its last stage's recipe (docs/policy.md, `general-ramp`)
 for the same number of samples, on C0 cycles 1-8, seed 1; one arm keeps every term (the control),
-each other arm sets one term's weight to 0, and the last sets all five to 0 (imitation and torque
-terms only). Each arm's policy is then walk-tested like the shipped one (``gaitpredict
-evaluate-policy POLICY --json``: 15 gait cycles from phase 0 on all 11 C0 cycles, realism over
-cycles 3-15, worst cycle of each walk).
+each other arm sets one term's weight to 0, one sets all five to 0 (imitation and torque terms
+only), and the last is the control with seed 2 (how far two runs differ by chance alone). Each
+arm's policy is then walk-tested like the shipped one (``gaitpredict evaluate-policy POLICY
+--json``: 15 gait cycles from phase 0 on all 11 C0 cycles, realism over cycles 3-15, worst cycle
+of each walk).
 
 Writes benchmarks/results/reward_ablation.json: per arm its settings, wall time, and over the 11
 walks the cycles walked, the walks within every realism limit (``human_like``) and the worst value
 of each realism measure. Resumable: run it again on the same --run-dir after a kill (a finished
 arm is kept, an unfinished one resumed from its checkpoint).
 
-Run: .venv/bin/python benchmarks/reward_ablation.py [--samples 500000] [--run-dir runs/reward-ablation]
+Run: .venv/bin/python benchmarks/reward_ablation.py [--samples 600000] [--run-dir runs/reward-ablation]
 [--arms control,no_contact,...]
 """
 
@@ -35,7 +36,8 @@ RECIPE = ("env.reward.w_grf_shape=0.15", "env.variation_share=0.7", "env.offset_
           "log_std_init=-1.95", "log_std_final=-2.0", "checkpoint_every_s=60", "init_from=shipped")
 TERMS = {"contact": "w_contact", "grf": "w_grf", "flight": "w_flight", "bounce": "w_bounce", "grf_shape": "w_grf_shape"}
 ARMS = {"control": (), **{f"no_{t}": (f"env.reward.{w}=0",) for t, w in TERMS.items()},
-        "no_realism_terms": tuple(f"env.reward.{w}=0" for w in TERMS.values())}
+        "no_realism_terms": tuple(f"env.reward.{w}=0" for w in TERMS.values()),
+        "control_seed2": ("seed=2",)}
 
 
 def _gaitpredict(*args: str, out=None) -> None:
@@ -85,7 +87,7 @@ def run_arm(name: str, run: Path, samples: int) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--samples", type=int, default=500_000)
+    p.add_argument("--samples", type=int, default=600_000)
     p.add_argument("--run-dir", default="runs/reward-ablation")
     p.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated, of {', '.join(ARMS)}")
     args = p.parse_args()
