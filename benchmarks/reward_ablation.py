@@ -10,8 +10,9 @@ of each walk).
 
 Writes benchmarks/results/reward_ablation.json: per arm its settings, wall time, and over the 11
 walks the cycles walked, the walks within every realism limit (``human_like``) and the worst value
-of each realism measure. Resumable: run it again on the same --run-dir after a kill (a finished
-arm is kept, an unfinished one resumed from its checkpoint).
+of each realism measure, and per limit of ``sim.realism.LIMITS`` the walks within it. Resumable:
+run it again on the same --run-dir after a kill (a finished arm is kept, an unfinished one resumed
+from its checkpoint).
 
 Run: .venv/bin/python benchmarks/reward_ablation.py [--samples 600000] [--run-dir runs/reward-ablation]
 [--arms control,no_contact,...]
@@ -27,6 +28,7 @@ import time
 from pathlib import Path
 
 from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.sim.realism import LIMITS
 from machine import machine
 
 RESULTS = Path(__file__).parent / "results" / "reward_ablation.json"
@@ -54,8 +56,10 @@ def _summary(walk: dict) -> dict:
         return round(f(vals), 3) if vals else None
 
     ds = [w["double_support_pct"] for w in worst if w.get("double_support_pct")]
+    checks = [r["realism"].get("checks", {}) for r in rows]
     return {"cycles_walked": [r["cycles_walked"] for r in rows], "walk_15": sum(r["success"] for r in rows),
             "human_like": sum(bool(r["human_like"]) for r in rows), "walks": len(rows),
+            "walks_within_limit": {k: sum(bool(c.get(k)) for c in checks) for k in LIMITS},
             "flight_pct_max": over("flight_pct", max),
             "double_support_pct_range": [round(min(d[0] for d in ds), 1), round(max(d[1] for d in ds), 1)] if ds else None,
             "grf_peak_bw_max": over("grf_peak_bw", max), "grf_p95_bw_max": over("grf_p95_bw", max),
