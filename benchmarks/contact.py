@@ -31,6 +31,7 @@ import numpy as np
 from gaitpredict.data.subjects import library
 from gaitpredict.policy.evaluation import evaluate_policy
 from gaitpredict.policy.mlp import SHIPPED, NumpyPolicy
+from gaitpredict.rundir import write_json
 from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.simulator import Simulator
 
@@ -118,9 +119,7 @@ def main() -> None:
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "policies": policies,
     }
-    tmp = OUT.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    tmp.replace(OUT)
+    write_json(OUT, result)
     print(f"wrote {OUT}")
 
 

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.rundir import write_json
 from gaitpredict.sim.realism import LIMITS
 from machine import machine
 
@@ -108,7 +109,7 @@ def main() -> None:
     out = {"what": __doc__.split("\n\n")[1].replace("\n", " "), "machine": machine(),
            "command": "python benchmarks/reward_ablation.py " + " ".join(sys.argv[1:]),
            "recipe": list(RECIPE), "samples_per_arm": args.samples, "arms": arms}
-    RESULTS.write_text(json.dumps(out, indent=1) + "\n")
+    write_json(RESULTS, out)
     print(f"results: {RESULTS}")
 
 

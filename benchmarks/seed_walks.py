@@ -14,13 +14,13 @@ Writes benchmarks/results/seed_walks.json. Run:
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from gaitpredict.parallel.executors import PoolExecutor
 from gaitpredict.predict.run import load_config
 from gaitpredict.predict.seeds import consensus, read_listing
+from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
 from machine import machine, walk_15_cycles_s
 from seeds import CHECKED, _check
@@ -69,9 +69,7 @@ def main() -> None:
         ex.close()
     out = {"what": __doc__.split("\n\n")[1].replace("\n", " "), "machine": machine(walk_15_cycles_s=probe),
            "command": "python benchmarks/seed_walks.py " + " ".join(args.runs) + f" --walks {args.walks}", "runs": rows}
-    tmp = OUT.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out, indent=1) + "\n")
-    tmp.replace(OUT)
+    write_json(OUT, out)
     print(f"results: {OUT}")
 
 

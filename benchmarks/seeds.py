@@ -25,6 +25,7 @@ from pathlib import Path
 
 from gaitpredict.cli import main as cli
 from gaitpredict.predict.seeds import consensus, recipe_edits
+from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
 from machine import machine, walk_15_cycles_s
 
@@ -90,9 +91,7 @@ def main() -> None:
     }
     out = RESULTS / f"seeds_{args.scenario}{'_' + args.tag if args.tag else ''}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    tmp.replace(out)
+    write_json(out, result)
     print(json.dumps({k: result[k] for k in ("search_wall_s_total", "search_wall_s_to_first_feasible_total")}))
     for k in ("before", "after"):
         rows = result[k]["coordinates"].items()
