@@ -8,7 +8,7 @@ coordinates and the hip, knee and ankle angles, spread at most 25 % of the chang
 1.5 deg). The searches are not run again.
 
 Writes benchmarks/results/seed_walks.json. Run:
-.venv/bin/python benchmarks/seed_walks.py RUN [RUN ...] [--walks 1,9,17]
+.venv/bin/python benchmarks/seed_walks.py RUN [RUN ...] [--walks 1,9,17] [--out FILE]
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+")
     p.add_argument("--walks", default="1,9", help="comma-separated walk counts")
+    p.add_argument("--out", default=str(OUT))
     args = p.parse_args()
     counts = [int(w) for w in args.walks.split(",")]
     probe = walk_15_cycles_s()
@@ -68,9 +69,10 @@ def main() -> None:
     finally:
         ex.close()
     out = {"what": __doc__.split("\n\n")[1].replace("\n", " "), "machine": machine(walk_15_cycles_s=probe),
-           "command": "python benchmarks/seed_walks.py " + " ".join(args.runs) + f" --walks {args.walks}", "runs": rows}
-    write_json(OUT, out)
-    print(f"results: {OUT}")
+           "command": "python benchmarks/seed_walks.py " + " ".join(args.runs) + f" --walks {args.walks}"
+                      + ("" if Path(args.out) == OUT else f" --out {args.out}"), "runs": rows}
+    write_json(args.out, out)
+    print(f"results: {args.out}")
 
 
 if __name__ == "__main__":
