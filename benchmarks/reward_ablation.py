@@ -8,7 +8,7 @@ arm's policy is then walk-tested like the shipped one (``gaitpredict evaluate-po
 --json``: 15 gait cycles from phase 0 on all 11 C0 cycles, realism over cycles 3-15, worst cycle
 of each walk).
 
-Writes benchmarks/results/reward_ablation.json: per arm its settings, wall time, and over the 11
+Writes benchmarks/results/reward_ablation.json: per arm its settings, training wall time, and over the 11
 walks the cycles walked, the walks within every realism limit (``human_like``) and the worst value
 of each realism measure, and per limit of ``sim.realism.LIMITS`` the walks within it. Resumable:
 run it again on the same --run-dir after a kill (a finished arm is kept, an unfinished one resumed
@@ -24,7 +24,6 @@ import argparse
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 from gaitpredict.policy.mlp import NumpyPolicy
@@ -73,7 +72,6 @@ def _summary(walk: dict) -> dict:
 def run_arm(name: str, run: Path, samples: int) -> dict:
     arm = run / name
     walk_file = arm / "walk_test.json"
-    t0 = time.perf_counter()
     if not walk_file.is_file():
         sets = [x for s in (*RECIPE, *ARMS[name]) for x in ("--set", s)]
         if (arm / "checkpoint.pt").is_file():
@@ -86,7 +84,6 @@ def run_arm(name: str, run: Path, samples: int) -> dict:
         tmp.replace(walk_file)
     meta = NumpyPolicy.load(arm / "policy.npz").meta
     return {"settings": list(ARMS[name]), "samples": meta.get("samples"), "train_wall_s": meta.get("wall_s"),
-            "wall_s_this_invocation": round(time.perf_counter() - t0, 1),
             **_summary(json.loads(walk_file.read_text()))}
 
 

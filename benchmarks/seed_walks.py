@@ -23,7 +23,7 @@ from gaitpredict.predict.seeds import consensus, read_listing
 from gaitpredict.rundir import write_json
 from gaitpredict.scenarios import files
 from machine import machine, walk_15_cycles_s
-from seeds import CHECKED, _check
+from seeds import CHECKED, spread_check
 
 OUT = Path(__file__).parent / "results" / "seed_walks.json"
 
@@ -57,7 +57,7 @@ def main() -> None:
                 scenario = files.load(after["scenario"])[0]
                 names = [c.name for c in scenario.search.coordinates]
                 names += [n for n in CHECKED if n not in names]
-                a, b = _check(after, names), _check(before, names)
+                a, b = spread_check(after, names), spread_check(before, names)
                 row["walks"][str(walks)] = {
                     "after_within": sum(v["small"] for v in a["coordinates"].values()),
                     "before_within": sum(v["small"] for v in b["coordinates"].values()), "checked": len(names),

@@ -33,7 +33,7 @@ RESULTS = Path(__file__).parent / "results"
 CHECKED = ("hip_flexion_r", "hip_flexion_l", "knee_angle_r", "knee_angle_l", "ankle_angle_r", "ankle_angle_l")
 
 
-def _check(c: dict, names: list[str]) -> dict:
+def spread_check(c: dict, names: list[str]) -> dict:
     rows = {r["coordinate"]: r for r in c["coordinates"]}
     table = {n: {"spread": round(rows[n]["spread"], 2), "change": round(rows[n]["change"], 2), "unit": rows[n]["unit"],
                  "small": rows[n]["small"]} for n in names}
@@ -86,8 +86,8 @@ def main() -> None:
         "search_wall_s_total": round(sum(s["search_wall_s"] for s in after["seeds"]), 1),
         "search_wall_s_to_first_feasible_total": round(sum(s["search_wall_s"] or 0.0 for s in before["seeds"]), 1),
         "target": "on every checked coordinate spread <= 25 % of the change or <= 1.5 deg; 5 seeds <= 30 min on 2 cores",
-        "before": _check(before, names),
-        "after": _check(after, names),
+        "before": spread_check(before, names),
+        "after": spread_check(after, names),
     }
     out = RESULTS / f"seeds_{args.scenario}{'_' + args.tag if args.tag else ''}.json"
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ from mujoco import rollout
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.curves.modification import stiff_knee
 from gaitpredict.policy.mlp import NumpyPolicy
+from gaitpredict.rundir import write_json
 from gaitpredict.sim.simulator import Simulator
 
 OUT = Path(__file__).parent / "results" / "simulate.json"
@@ -169,7 +170,7 @@ def main() -> None:
         "targets": {"real_time_factor_min": 80, "ratio_to_bare_max": 1.15},
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(result, indent=1) + "\n")
+    write_json(OUT, result)
     print(json.dumps(result, indent=1))
 
 
