@@ -42,11 +42,11 @@ ARMS = {"control": (), **{f"no_{t}": (f"env.reward.{w}=0",) for t, w in TERMS.it
         "control_seed2": ("seed=2",)}
 
 
-def _gaitpredict(*args: str, out=None) -> None:
+def gaitpredict_cli(*args: str, out=None) -> None:
     subprocess.run([sys.executable, "-m", "gaitpredict.cli", *args], check=True, stdout=out)
 
 
-def _summary(walk: dict) -> dict:
+def walk_summary(walk: dict) -> dict:
     """The worst of each realism measure over the walks (their worst cycles)."""
     rows = walk["rows"]
     worst = [r["realism"].get("worst", {}) for r in rows]
@@ -75,16 +75,16 @@ def run_arm(name: str, run: Path, samples: int) -> dict:
     if not walk_file.is_file():
         sets = [x for s in (*RECIPE, *ARMS[name]) for x in ("--set", s)]
         if (arm / "checkpoint.pt").is_file():
-            _gaitpredict("train", "--resume", str(arm))
+            gaitpredict_cli("train", "--resume", str(arm))
         else:
-            _gaitpredict("train", "--clips", "1-8", "--seed", "1", "--steps", str(samples), "--run-dir", str(arm), *sets)
+            gaitpredict_cli("train", "--clips", "1-8", "--seed", "1", "--steps", str(samples), "--run-dir", str(arm), *sets)
         tmp = walk_file.with_suffix(".tmp")
         with open(tmp, "w") as f:
-            _gaitpredict("evaluate-policy", str(arm / "policy.npz"), "--json", out=f)
+            gaitpredict_cli("evaluate-policy", str(arm / "policy.npz"), "--json", out=f)
         tmp.replace(walk_file)
     meta = NumpyPolicy.load(arm / "policy.npz").meta
     return {"settings": list(ARMS[name]), "samples": meta.get("samples"), "train_wall_s": meta.get("wall_s"),
-            **_summary(json.loads(walk_file.read_text()))}
+            **walk_summary(json.loads(walk_file.read_text()))}
 
 
 def main() -> None:

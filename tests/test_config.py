@@ -83,6 +83,8 @@ DOCUMENTED = {
     ("EnvConfig", "offset_m", 0): "pelvis height not offset",
     ("EnvConfig", "min_varied", 0): "no least number of varied joints",
     ("EnvConfig", "stop_held", 0): "0: no stop holds its joint's reference",
+    ("EnvConfig", "held_free", 0): "0: every held stop stays on the body",
+    **{(c, "steer_gain", 0): "0: no heading feedback" for c in ("SimConfig", "Scenario")},
     **{("EnvConfig", k, (0, 0)): "(0, 0): no joint varied that way"
        for k in ("offset_count", "stop_count", "weak_count", "mass_count")},
     ("EnvConfig", "stop_cut", (0, 0)): "(0, 0): stops at the reference's own extremes",

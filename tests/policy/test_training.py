@@ -152,6 +152,35 @@ def test_held_stops_clip_their_joints_reference_into_the_stop(library):
     assert a[1] == b[1] and a[2]["held"] == []
 
 
+def test_freed_held_stops_clip_the_reference_and_leave_the_body_free(library):
+    from gaitpredict.policy.env import EnvConfig, draw_variation
+
+    cfg = EnvConfig(variation_share=1.0, stop_count=(1, 2), stop_held=1.0, held_free=1.0)
+    rng = np.random.default_rng(5)
+    phases = np.linspace(0, 1, 200)
+    for _ in range(50):
+        curves, condition, what = draw_variation(library[0], cfg, rng)
+        assert condition.stops == () and what["stops"] == [] and what["freed"] == what["held"] != []
+        for name in what["held"]:  # clipped: the reference no longer spans the joint's own range
+            j = 6 + C.ACTUATED.index(name)
+            q, q0 = curves.targets(phases)[:, j], library[0].targets(phases)[:, j]
+            assert np.ptp(q) < np.ptp(q0) - 1e-3
+    # half freed: both kinds occur, and a freed joint never also has its stop
+    seen = {"freed": 0, "stops": 0}
+    for _ in range(100):
+        _, condition, what = draw_variation(library[0], EnvConfig(variation_share=1.0, stop_count=(1, 2), stop_held=1.0,
+                                                                  held_free=0.5), rng)
+        assert not set(what["freed"]) & {s[0] for s in condition.stops}
+        seen["freed"] += len(what["freed"])
+        seen["stops"] += len(what["stops"])
+    assert seen["freed"] > 20 and seen["stops"] > 20
+    # with no freed share the draws are those of the held variation, one for one
+    a = draw_variation(library[0], EnvConfig(variation_share=1.0, stop_held=0.5), np.random.default_rng(9))
+    b = draw_variation(library[0], EnvConfig(variation_share=1.0, stop_held=0.5, held_free=0.0), np.random.default_rng(9))
+    np.testing.assert_array_equal(a[0].values, b[0].values)
+    assert a[1] == b[1] and a[2]["freed"] == []
+
+
 def test_varied_episode_applies_its_condition_and_a_plain_one_clears_it(library):
     from gaitpredict.policy.env import EnvConfig, ImitationEnv
 

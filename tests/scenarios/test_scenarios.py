@@ -56,6 +56,16 @@ def test_a_brace_angle_in_the_file_sets_the_device_and_the_scored_target(tmp_pat
     assert [dict(t.params)["limit"] for t in cfg.objective.constraints] == [-25.0]
 
 
+def test_the_heading_feedback_reaches_the_simulated_controller():
+    from gaitpredict.predict.evaluate import Context
+
+    assert compile_scenario(files.load("knee_brace")[0]).scenario.sim.steer_gain == 0.0
+    cfg = compile_scenario(files.load("knee_brace", ["steer_gain=0.4"])[0]).scenario
+    assert cfg.sim.steer_gain == 0.4 and Context(cfg).sim.cfg.steer_gain == 0.4
+    with pytest.raises(GaitError, match=r"steer_gain: expected a value in \[0.0, 5.0\]"):
+        files.load("knee_brace", ["steer_gain=-0.4"])
+
+
 def test_the_files_own_constraint_overrides_the_devices():
     scenario = files.load("knee_brace")[0]
     from gaitpredict.scenarios.schema import Constraint

@@ -282,3 +282,35 @@ def test_corrections_ramp_over_their_interval(library):
     a = Simulator().run(library[0], cycles=1)
     b = Simulator(SimConfig(correction_ramp=False)).run(library[0], cycles=1)
     np.testing.assert_array_equal(a.qpos, b.qpos)
+
+
+def test_heading_feedback_turns_the_hips_against_the_turn(library):
+    """With ``steer_gain`` each interval's hip rotation targets move by the gain times the change of
+    the walking direction since the start, right and left in opposite senses, nothing else moves;
+    at the start (no turn yet) and with no gain, the targets are the reference's."""
+    from gaitpredict.sim.rollout import heading_yaw
+
+    sub, gain = SimConfig().control_substeps, 0.8
+    out = np.empty((sub, 23))
+    steered = Simulator(SimConfig(steer_gain=gain, correction_ramp=False))
+    steered.start(library[0], max_seconds=1.0)
+    steered.controls(np.zeros(23), out)
+    np.testing.assert_array_equal(out, steered.targets[:sub])
+    start = steered._qpos.copy()
+    a = 0.1  # turn the pelvis about the vertical (y) axis: q = (cos a/2, 0, sin a/2, 0) * q0
+    w0, x0, y0, z0 = start[3:7]
+    c, s = np.cos(a / 2), np.sin(a / 2)
+    steered._qpos[3:7] = (c * w0 - s * y0, c * x0 + s * z0, c * y0 + s * w0, c * z0 - s * x0)
+    turn = float(heading_yaw(steered._qpos[None, :])[0] - heading_yaw(start[None, :])[0])
+    assert abs(abs(turn) - a) < 0.02
+    steered.controls(np.zeros(23), out)
+    moved = out - steered.targets[:sub]
+    r, left = C.ACTUATED.index("hip_rotation_r"), C.ACTUATED.index("hip_rotation_l")
+    np.testing.assert_allclose(moved[:, r], -gain * turn, atol=1e-12)
+    np.testing.assert_allclose(moved[:, left], gain * turn, atol=1e-12)
+    assert not np.delete(moved, [r, left], axis=1).any()
+    plain = Simulator(SimConfig(correction_ramp=False))
+    plain.start(library[0], max_seconds=1.0)
+    plain._qpos[3:7] = steered._qpos[3:7]
+    plain.controls(np.zeros(23), out)
+    np.testing.assert_array_equal(out, plain.targets[:sub])

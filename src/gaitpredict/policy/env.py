@@ -12,7 +12,9 @@ at random, with nothing specific to any prediction scenario: control values of a
 coordinates (any actuated joint, pelvis list and height) offset at random; joint stops that cut one
 side of a few random joints' reference range (with ``stop_held`` > 0, that share of the stops
 has its joint's reference held within the stop, as every device prediction starts:
-``start = "within_stops"``); torque limits lowered on a few random joints; a random segment
+``start = "within_stops"``; with ``held_free`` > 0, that share of the held stops then leaves the
+body: the reference alone keeps the joint within the band, as the paper's stiff knee asks of a
+controller with no device); torque limits lowered on a few random joints; a random segment
 heavier or lighter. Each kind is drawn on joints of its own (a stop never comes with an offset of
 the same joint's reference, so no episode presents a device together with a compensation that
 would suit it), on either side, and every varied episode changes at least
@@ -40,7 +42,7 @@ from gaitpredict.sim.simulator import Simulator
 
 @checked(episode_s=POSITIVE, variation_share=FRACTION, offset_count=ordered_pair(NON_NEGATIVE), offset_deg=NON_NEGATIVE,
          offset_m=NON_NEGATIVE, stop_count=ordered_pair(NON_NEGATIVE), stop_cut=ordered_pair(FRACTION), stop_held=FRACTION,
-         weak_count=ordered_pair(NON_NEGATIVE), weak_scale=ordered_pair(between(0.0, 1.0, low_open=True)),
+         held_free=FRACTION, weak_count=ordered_pair(NON_NEGATIVE), weak_scale=ordered_pair(between(0.0, 1.0, low_open=True)),
          mass_count=ordered_pair(NON_NEGATIVE), mass_scale=ordered_pair(POSITIVE), min_varied=at_least(0))
 @dataclass(frozen=True)
 class EnvConfig:
@@ -63,6 +65,8 @@ class EnvConfig:
     stop_cut: tuple[float, float] = (0.1, 0.6)
     #: Share of the stops whose joint's reference curve is clipped into the stop.
     stop_held: float = 0.0
+    #: Share of the held stops taken off the body again (the reference stays clipped; no stop acts).
+    held_free: float = 0.0
     #: Joints with a lowered torque limit, how many, and the fraction of the model's limit.
     weak_count: tuple[int, int] = (0, 2)
     weak_scale: tuple[float, float] = (0.3, 1.0)
@@ -99,7 +103,7 @@ def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -
         values[j] += scale * rng.uniform(-1.0, 1.0, curves.n_control)
         changed.append(j)
     ref = curves.targets(np.linspace(0.0, 1.0, 64))[:, 6:]
-    stops, held = [], []
+    stops, held, freed = [], [], []
     for j in stop_j:
         lo, hi = float(ref[:, j].min()), float(ref[:, j].max())
         cut = rng.uniform(*cfg.stop_cut) * max(hi - lo, np.radians(5.0))
@@ -111,6 +115,8 @@ def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -
             values[k] = np.clip(values[k], low, high)
             changed.append(k)
             held.append(name)
+            if cfg.held_free > 0 and rng.random() < cfg.held_free:
+                freed.append(stops.pop())
     varied = curves.derived(name=f"{curves.name}+var", positions=curves.positions, values=values, changed=changed)
     weak = [(C.ACTUATED[j], scale, scale) for j in weak_j for scale in [float(rng.uniform(*cfg.weak_scale))]]
     n_mass = int(rng.integers(cfg.mass_count[0], cfg.mass_count[1] + 1))
@@ -118,6 +124,7 @@ def draw_variation(curves: CurveSet, cfg: EnvConfig, rng: np.random.Generator) -
             for k in rng.choice(len(MASS_SEGMENTS), n_mass, replace=False)]
     condition = Condition(stops=tuple(stops), torque_scale=tuple(weak), mass_scale=tuple(mass))
     return varied, condition, {"offsets": off_names, "stops": [s[0] for s in stops], "held": held,
+                               "freed": [s[0] for s in freed],
                                "weak": [w[0] for w in weak], "mass": [m[0] for m in mass]}
 
 

@@ -225,7 +225,8 @@ class Search:
 
 @checked(name=NAME, title=_TEXT, reference=_TEXT, policy=_TEXT, subject=skeleton.ModelConfig.__rules__["subject"],
          cycles=between(1, 100),
-         scored_cycles=at_least(1), start_phase=between(0.0, 1.0, high_open=True))
+         scored_cycles=at_least(1), start_phase=between(0.0, 1.0, high_open=True),
+         steer_gain=SimConfig.__rules__["steer_gain"])
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
     """A prediction scenario (module docstring)."""
@@ -247,6 +248,8 @@ class Scenario:
     scored_cycles: int = 10
     #: Where in the reference cycle the walk starts (fraction of the cycle).
     start_phase: float = 0.0
+    #: The controller's heading feedback (``SimConfig.steer_gain``; 0: none).
+    steer_gain: float = 0.0
     condition: ConditionConfig = field(default_factory=ConditionConfig)
     objective: Objective = field(default_factory=Objective)
     search: Search
@@ -313,7 +316,8 @@ def compile_scenario(scenario: Scenario) -> PredictConfig:
     space = ModificationSpace(tuple(CoordinateBounds(c.name, float(c.low), float(c.high), c.points)
                                     for c in s.coordinates),
                               phase_shift=s.phase_shift, max_phase_shift=s.max_phase_shift)
-    sim = SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition)
+    sim = SimConfig(model=skeleton.ModelConfig(subject=scenario.subject), condition=scenario.condition,
+                    steer_gain=scenario.steer_gain)
     policy = resolve_policy(scenario.policy, scenario.subject)[0]  # the file the run records, and its digest
     scen = ScenarioConfig(name=scenario.name, title=scenario.title, sim=sim,
                           objective=objective_config(scenario), reference=scenario.reference, policy=policy,

@@ -12,7 +12,7 @@ from gaitpredict.sim.condition import ConditionConfig
 
 @checked(control_substeps=at_least(1), max_correction_rad=between(0.0, 1.5), contact_threshold_n=POSITIVE,
          min_swing_s=NON_NEGATIVE, min_pelvis_height_m=NON_NEGATIVE, max_speed=POSITIVE, max_stall_strides=POSITIVE,
-         scan_intervals=at_least(1))
+         scan_intervals=at_least(1), steer_gain=between(0.0, 5.0))
 @dataclass(frozen=True)
 class SimConfig:
     """Simulation settings."""
@@ -41,6 +41,12 @@ class SimConfig:
     max_stall_strides: float = 2.0
     #: Devices and impairments applied to the body (``sim.condition``); empty: none.
     condition: ConditionConfig = field(default_factory=ConditionConfig)
+    #: Heading feedback outside the policy (rad of hip rotation per rad of turn; 0: none): each
+    #: interval both hips' rotation targets move by this gain times the change of the walking
+    #: direction since the run's start, in opposite senses, so that the stance hip turns the pelvis
+    #: back toward the start direction. The policy keeps no direction of its own (docs/policy.md,
+    #: "Heading feedback").
+    steer_gain: float = 0.0
     #: Control intervals per scan of the gait events in ``Simulator.run`` (speed only: the
     #: outcome is identical for any value).
     scan_intervals: int = 8

@@ -20,6 +20,7 @@ import math
 import mujoco
 import numpy as np
 
+from gaitpredict import coordinates as C
 from gaitpredict import kernels
 from gaitpredict.curves.curveset import CurveSet
 from gaitpredict.model import skeleton
@@ -62,6 +63,10 @@ class Simulator:
         self._ramp_rest = None if self._ramp_steps is None else self._ramp_steps[:, None]  # by step and joint
         self._step_left, self._ramp_block = np.empty(self.model.nu), np.empty((sub, self.model.nu))
         self._ids = np.array([self.row], np.int32)
+        # heading feedback (``SimConfig.steer_gain``): the hips' rotation targets, opposite senses
+        self._steer_joints = np.array([C.ACTUATED.index("hip_rotation_r"), C.ACTUATED.index("hip_rotation_l")])
+        self._steer_signs = np.array([-1.0, 1.0]) * cfg.steer_gain
+        self._start_yaw = 0.0
         # Views of this simulation's row of the batch, read every control interval (a property
         # access costs more than the arithmetic): pose and velocities (its state), and what MuJoCo
         # computed in the last physics step: pelvis orientation, servo torques.
@@ -143,6 +148,7 @@ class Simulator:
         self._extend_targets(1)
         self._reference_state(curves, start_phase)
         self.physics.load(self.row, self.data)  # computes what the first observation reads
+        self._start_yaw = self._yaw()
         self.tracker = GaitEvents(self.cfg, self.dt, start_phase, self.model.nq, self.model.nv)
         self.steps = self._scanned = 0
         self.failure, self.failure_time = "", 0.0
@@ -244,6 +250,8 @@ class Simulator:
         k = i0 // sub
         # the physics logs straight into this run's arrays
         if self.physics.stepper is not None:  # controls and physics in one compiled call
+            if self.cfg.steer_gain and math.isfinite(correction.sum()):
+                correction = self._steered(correction)
             if i0 + sub > self._targets_ready:
                 self._extend_targets(i0 + sub)
             if not self.physics.step_targets(self.targets[i0:i0 + sub], correction, self._held, self._ramp_steps,
@@ -262,6 +270,8 @@ class Simulator:
         i0, sub = self.steps, self.cfg.control_substeps
         if not math.isfinite(correction.sum()):
             return False
+        if self.cfg.steer_gain:
+            correction = self._steered(correction)
         if i0 + sub > self._targets_ready:
             self._extend_targets(i0 + sub)
         np.add(self.targets[i0:i0 + sub], correction, out=out)
@@ -271,6 +281,17 @@ class Simulator:
             out += self._ramp_block
             self._held[:] = correction
         return True
+
+    def _yaw(self) -> float:
+        """The walking direction now (rad): ``rollout.heading_yaw`` of this state, in scalar math."""
+        w, x, y, z = self._qpos[3:7]
+        return math.atan2(-2.0 * (x * z - w * y), w * w + x * x - y * y - z * z)
+
+    def _steered(self, correction: np.ndarray) -> np.ndarray:
+        """``correction`` with the heading feedback added (``SimConfig.steer_gain``; a new array)."""
+        out = correction.copy()
+        out[self._steer_joints] += self._steer_signs * math.remainder(self._yaw() - self._start_yaw, math.tau)
+        return out
 
     def _stepped(self, k: int) -> None:
         """Interval ``k`` was stepped and logged."""
