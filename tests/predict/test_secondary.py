@@ -176,10 +176,11 @@ def test_seeds_run_independent_searches_and_their_consensus(tmp_path, capsys):
     assert main(argv) == 0
     captured = capsys.readouterr()
     out = captured.out
-    assert "note: --seeds sets objective.secondary.preserve=1" in captured.err
+    assert "note: --seeds sets objective.secondary.preserve_sd=1 objective.secondary.change=0.1 " \
+           "objective.heading.tolerance_deg_per_cycle=2" in captured.err
     config = json.loads((run / "seed-7" / "config.json").read_text())
     assert {t["name"]: t["weight"] for t in config["scenario"]["objective"]["secondary"]} == \
-        {"preserve": 1.0, "change": 0.1}
+        {"preserve_sd": 1.0, "change": 0.1}
     assert config["sigma0"] == 0.06 and config["patience"] == 80 and config["max_generations"] == 2
     listing = json.loads((run / "seeds.json").read_text())
     assert listing == {"seeds": [7, 8, 9], "dirs": ["seed-7", "seed-8", "seed-9"]}
@@ -296,9 +297,9 @@ def test_the_several_seeds_recipe_fills_only_what_the_scenario_and_set_leave_ope
     # a criterion of one's own stays whole: no recipe term is mixed into it, from the file or from --set
     own = source_of("added_mass_right_shank_2kg")[1]
     assert "[objective.secondary]" in own
-    assert recipe_edits(own, []) == [e for e in everything if e.startswith("search.")]
-    assert recipe_edits(source_of("knee_brace")[1], ["objective.secondary.effort=1"]) == \
-        [e for e in everything if e.startswith("search.")]
+    not_secondary = [e for e in everything if not e.startswith("objective.secondary.")]
+    assert recipe_edits(own, []) == not_secondary and len(not_secondary) == len(everything) - 2
+    assert recipe_edits(source_of("knee_brace")[1], ["objective.secondary.effort=1"]) == not_secondary
     file_search = 'name = "x"\n[search]\npatience = 7\n'
     assert "search.patience=80" not in recipe_edits(file_search, [])
     assert recipe_edits("not = [valid", []) == []  # the scenario's own loading reports a broken file

@@ -41,12 +41,16 @@ SPREAD_SHARE, SPREAD_DEG = 0.25, 1.5
 AGREED_MIN = 1.0
 #: The several-seeds recipe (docs/prediction.md), which ``predict --seeds N`` sets wherever the
 #: scenario file and ``--set`` leave it open: rank the feasible gaits by how well they keep the
-#: person's pattern (``preserve``) and how little they move the curves (``change``); start with a
-#: smaller step (0.06 of each bound's range, against the single prediction's 0.15), so that what the
-#: walk barely feels is not scattered at the start; stop on 1 % in 80 generations or at 5 minutes,
-#: so 5 seeds fit 30 minutes on 2 cores (a longer window narrowed the seeds' spread: docs/prediction.md).
-RECIPE = {"objective.secondary.preserve": "1", "objective.secondary.change": "0.1", "search.sigma0": "0.06",
-          "search.patience": "80", "search.max_minutes": "5"}
+#: person's pattern, each coordinate in units of the person's own stride-to-stride variation
+#: (``preserve_sd``), and how little they move the curves (``change``); let a walk turn up to 2 deg
+#: a cycle (the controller keeps no direction, and at 1 deg the seeds end at different places on
+#: the edge of the few candidates that walk straight); start with a smaller step (0.06 of each
+#: bound's range, against the single prediction's 0.15), so that what the walk barely feels is not
+#: scattered at the start; stop on 1 % in 80 generations or at 5 minutes, so 5 seeds fit 30
+#: minutes on 2 cores.
+RECIPE = {"objective.secondary.preserve_sd": "1", "objective.secondary.change": "0.1",
+          "objective.heading.tolerance_deg_per_cycle": "2", "search.sigma0": "0.06", "search.patience": "80",
+          "search.max_minutes": "5"}
 _SECONDARY = "objective.secondary."
 
 
