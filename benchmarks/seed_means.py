@@ -35,9 +35,9 @@ def last_mean(seed_dir: Path) -> tuple[int, np.ndarray]:
     return int(rows[-1][0]), np.array([float(v) for v in rows[-1][5:]])
 
 
-def seed_row(seed_dir: Path, ctx_cache: dict) -> dict:
+def seed_row(seed_dir: Path, ctx: E.Context) -> dict:
+    """The seed's last distribution mean, walked and scored in ``ctx`` (the run's scenario)."""
     scen = load_config(seed_dir).scenario
-    ctx = ctx_cache.setdefault("ctx", E.Context(scen))
     generation, x = last_mean(seed_dir)
     lo, hi = scen.space.bounds()
     vector = lo + np.clip(x, 0.0, 1.0) * (hi - lo)
@@ -56,8 +56,9 @@ def main() -> None:
     out = {"what": __doc__.split("\n\n")[1].replace("\n", " "), "machine": machine(),
            "command": "python benchmarks/seed_means.py " + " ".join(args.runs), "runs": {}}
     for run in map(Path, args.runs):
-        cache: dict = {}
-        rows = [seed_row(run / d, cache) for d in read_listing(run)["dirs"]]
+        dirs = [run / d for d in read_listing(run)["dirs"]]
+        ctx = E.Context(load_config(dirs[0]).scenario)  # the seeds differ only in their search seed
+        rows = [seed_row(d, ctx) for d in dirs]
         out["runs"][run.name] = {"seeds": rows, "feasible_means": sum(r["mean_objective"] == 0.0 for r in rows)}
         print(run.name, out["runs"][run.name]["feasible_means"], "of", len(rows), "means feasible", flush=True)
     write_json(RESULTS, out)

@@ -4,11 +4,11 @@ Runs ``gaitpredict predict --seeds N`` on a scenario (default: the default predi
 ``knee_brace``), which adds the several-seeds recipe (``predict.seeds.RECIPE``: the secondary
 criterion ``preserve_sd`` (weight 1) and ``change`` (weight 0.1), a heading tolerance of 2 deg a
 cycle, a smaller initial step, an 80-generation convergence window and 5 minutes a seed; ``--set``
-overrides any of it), then reads
-the consensus of each seed's prediction ("after") and of each seed's first feasible candidate
-("before": what the search without a secondary criterion predicts; the searches are identical up
-to that candidate). Writes benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed
-spread against the predicted change, the issue's check (on the modification space's coordinates
+overrides any of it), then reads the consensus of each seed's prediction ("after") and of each
+seed's first feasible candidate ("before": what the search without a secondary criterion
+predicts; the searches are identical up to that candidate). Writes
+benchmarks/results/seeds_SCENARIO.json: per coordinate the between-seed spread against the
+predicted change, the issue's check (on the modification space's coordinates
 and the hip, knee and ankle angles: spread at most 25 % of the change, or at most 1.5 deg), the
 compensations every seed shows, and the time to the first feasible candidate against the whole
 search.

@@ -21,6 +21,7 @@ import numpy as np
 
 from gaitpredict.curves.curveset import default_library
 from gaitpredict.policy.mlp import shipped_policy
+from gaitpredict.predict import objective as O
 from gaitpredict.rundir import write_json
 from gaitpredict.sim import realism
 from gaitpredict.sim.config import SimConfig
@@ -35,13 +36,12 @@ def walk_test(gain: float) -> dict:
     rows = []
     for ref in default_library():
         r = sim.run(ref, cycles=15, policy=policy)
-        s = realism.summary(r, ref, model=sim.model)
-        yaw = r.cycle_headings_deg(last=10)
+        s, turn = realism.summary(r, ref, model=sim.model), realism.turn_deg(r)
         rows.append({"cycle": ref.name, "cycles_walked": r.cycles_completed, "human_like": bool(s.get("human_like")),
                      "failed_limits": sorted(k for k, ok in s.get("checks", {}).items() if not ok),
-                     "turn_deg": None if realism.turn_deg(r) is None else round(realism.turn_deg(r), 1),
-                     "turn_deg_per_cycle_last10": round(float(abs(yaw[-1] - yaw[0]) / (yaw.size - 1)), 2)
-                     if yaw.size > 1 else None})
+                     "turn_deg": None if turn is None else round(turn, 1),
+                     "turn_deg_per_cycle_last10": round(O.heading(r, tolerance_deg_per_cycle=0.0), 2)
+                     if r.cycle_bounds() else None})
     turns = [x["turn_deg"] for x in rows if x["turn_deg"] is not None]
     per_cycle = [x["turn_deg_per_cycle_last10"] for x in rows if x["turn_deg_per_cycle_last10"] is not None]
     return {"walk_15": sum(x["cycles_walked"] == 15 for x in rows), "human_like": sum(x["human_like"] for x in rows),
