@@ -117,6 +117,7 @@ def summary(name: str, run_dir: Path, wall_s: float, normal: tuple[dict, np.ndar
             skeleton.load_model(), E.load_reference(cfg.scenario.reference), np.linspace(0, 1, 100, endpoint=False))[0])}
     return {
         "scenario": name, "title": cfg.scenario.title, "run": str(run_dir),
+        "policy": pred["policy"], "policy_file_sha256": pred["policy_file_sha256"],
         "walked": f"{pred['cycles_completed']} of {pred['cycles_target']}", "success": pred["success"],
         "failure": pred["failure"], "objective": pred["objective"], "terms": pred["terms"],
         "constraints_met": pred["constraints_met"], "constraints": pred["constraints"],
