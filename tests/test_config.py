@@ -42,6 +42,7 @@ DOCUMENTED = {
     ("ConditionConfig", "speed_m_s", None): "none: no speed target",
     **{("JointStop", k, v): "an angle (deg, the model's sign convention)" for k in ("min_deg", "max_deg") for v in (-1, 0)},
     ("JointStop", "max_deg", None): "none: that side is free",
+    ("JointStop", "margin_deg", 0): "the simulated stop engages at its stated angle (the limit's give then passes it)",
     **{("JointLock", "angle_deg", v): "an angle (deg)" for v in (-1, 0)},
     ("TorqueLimit", "fraction", 0): "no torque that way (a paralysed muscle group)",
     ("AddedMass", "position_m", None): "none: at the segment's centre of mass",

@@ -6,14 +6,15 @@ def test_search_starts_from_the_braced_reference():
     import dataclasses
 
     from gaitpredict.predict.evaluate import ScenarioConfig, load_reference, start_vector
+    from gaitpredict.sim.condition import STOP_MARGIN_DEG
     from gaitpredict.sim.config import SimConfig
 
     cfg = ScenarioConfig()
     assert cfg.sim.condition.limits_deg() == {"knee_angle_r": (-20.0, np.inf)}
     curves = cfg.space.apply(load_reference(cfg.reference), start_vector(cfg))
     knee = curves.evaluate(np.linspace(0, 1, 400))[0][:, curves.coordinate_names.index("knee_angle_r")]
-    assert np.degrees(-knee.min()) <= 20.0 + 1e-9
-    assert np.degrees(-knee.min()) > 19.0  # clipped at the stop, not further
+    assert np.degrees(-knee.min()) <= 20.0 - STOP_MARGIN_DEG + 1e-9  # clipped where the stop engages
+    assert np.degrees(-knee.min()) > 19.0 - STOP_MARGIN_DEG  # not further
     assert not start_vector(ScenarioConfig(sim=SimConfig())).any()
     assert not start_vector(dataclasses.replace(cfg, start="reference")).any()
 

@@ -12,6 +12,7 @@ from gaitpredict.errors import GaitError
 from gaitpredict.predict.run import PredictConfig
 from gaitpredict.scenarios import files
 from gaitpredict.scenarios.schema import Scenario, compile_scenario
+from gaitpredict.sim.condition import STOP_MARGIN_DEG
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "scenarios.md"
 BUILTIN = ("knee_brace", "stiff_knee_paper", "afo_right", "knee_brace_bilateral", "hip_flexion_limit_right",
@@ -48,9 +49,9 @@ def test_a_brace_angle_in_the_file_sets_the_device_and_the_scored_target(tmp_pat
     assert cfg.sim.condition.limits_deg() == {"knee_angle_r": (-30.0, np.inf)}
     knee = [t for t in cfg.objective.terms if t.name == "constraint"]
     assert [dict(t.params)["limit"] for t in knee] == [-30.0]
-    ctx = Context(cfg)  # and the simulated knee stops there
+    ctx = Context(cfg)  # and the simulated knee stops there, engaging the stop's margin before it
     j = ctx.sim.model.joint("knee_angle_r").id
-    assert ctx.sim.model.jnt_range[j, 0] == pytest.approx(np.radians(-30.0))
+    assert ctx.sim.model.jnt_range[j, 0] == pytest.approx(np.radians(-30.0 + STOP_MARGIN_DEG))
     # the same through --set
     cfg = compile_scenario(files.load("knee_brace", ["condition.stops.0.min_deg=-25"])[0]).scenario
     assert [dict(t.params)["limit"] for t in cfg.objective.constraints] == [-25.0]

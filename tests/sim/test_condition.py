@@ -9,7 +9,16 @@ import pytest
 from gaitpredict import coordinates as C
 from gaitpredict.errors import ConfigError
 from gaitpredict.model import skeleton
-from gaitpredict.sim.condition import AddedMass, Condition, ConditionConfig, JointLock, JointStop, Sole, TorqueLimit
+from gaitpredict.sim.condition import (
+    STOP_MARGIN_DEG,
+    AddedMass,
+    Condition,
+    ConditionConfig,
+    JointLock,
+    JointStop,
+    Sole,
+    TorqueLimit,
+)
 from gaitpredict.sim.config import SimConfig
 from gaitpredict.sim.simulator import Simulator
 
@@ -25,17 +34,27 @@ def _peak_flexion(r, name="knee_angle_r"):
 def test_a_knee_stop_holds_and_is_per_simulator(library):
     braced, free = _sim(stops=(JointStop("knee_angle_r", min_deg=-20.0),)), Simulator()
     r = braced.run(library[0], cycles=1, max_seconds=1.0, stop_on_failure=False)
-    assert _peak_flexion(r) < 21.0  # the servo pulls toward 67 deg; the stop holds
+    assert _peak_flexion(r) <= 20.0  # the servo pulls toward 67 deg; the stop holds its stated angle
     assert _peak_flexion(free.run(library[0], cycles=1, max_seconds=1.0, stop_on_failure=False)) > 40.0
     # a variation on top keeps the config's stop; clearing it gives the stop back alone
     j = braced.model.joint("knee_angle_r").id
     braced.set_condition(Condition(stops=(("ankle_angle_r", -0.1, 0.1, 0.005),)))
-    assert braced.model.jnt_range[j, 0] == pytest.approx(-math.radians(20.0))
+    assert braced.model.jnt_range[j, 0] == pytest.approx(-math.radians(20.0 - STOP_MARGIN_DEG))
     assert braced.model.jnt_range[braced.model.joint("ankle_angle_r").id].tolist() == [-0.1, 0.1]
     braced.set_condition(Condition())
     k = braced.model.joint("ankle_angle_r").id
     np.testing.assert_array_equal(braced.model.jnt_range[k], free.model.jnt_range[k])
-    assert braced.model.jnt_range[j, 0] == pytest.approx(-math.radians(20.0))
+    assert braced.model.jnt_range[j, 0] == pytest.approx(-math.radians(20.0 - STOP_MARGIN_DEG))
+
+
+def test_stops_engage_their_margin_inside_the_stated_angles_and_locks_as_stated():
+    c = ConditionConfig(stops=(JointStop("ankle_angle_r", min_deg=-15.0, max_deg=10.0, margin_deg=0.5),
+                               JointStop("knee_angle_r", min_deg=-20.0, margin_deg=0.0)),
+                        locks=(JointLock("hip_flexion_l", 5.0),))
+    assert c.limits_deg() == {"ankle_angle_r": (-15.0, 10.0), "knee_angle_r": (-20.0, math.inf),
+                              "hip_flexion_l": (5.0, 5.0)}
+    assert c.engaged_deg() == {"ankle_angle_r": (-14.5, 9.5), "knee_angle_r": (-20.0, math.inf),
+                               "hip_flexion_l": (5.0, 5.0)}
 
 
 def test_a_lock_holds_the_joint_near_its_angle(library):
@@ -87,6 +106,8 @@ def test_the_default_condition_leaves_the_model_as_built():
 @pytest.mark.parametrize("make,match", [
     (lambda: JointStop("knee_angle_r"), "expected min_deg, max_deg or both"),
     (lambda: JointStop("knee_angle_r", min_deg=10.0, max_deg=-10.0), "expected min_deg < max_deg"),
+    (lambda: JointStop("ankle_angle_r", min_deg=-1.0, max_deg=1.0, margin_deg=1.0), r"max_deg - min_deg > 2 x margin_deg"),
+    (lambda: JointStop("knee_angle_r", min_deg=-20.0, margin_deg=-1.0), r"margin_deg: expected a value in \[0.0, 10.0\]"),
     (lambda: JointStop("pelvis_tx", min_deg=0.0), "pelvis coordinates are free"),
     (lambda: JointStop("knee_angle", min_deg=0.0), "did you mean 'knee_angle_r'"),
     (lambda: TorqueLimit("ankle_angle_r", 30.0), r"expected a value in \[0.0, 1.0\]"),

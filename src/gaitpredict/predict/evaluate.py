@@ -138,7 +138,7 @@ def start_vector(cfg: ScenarioConfig) -> np.ndarray:
     if cfg.start == "within_stops":
         lo, hi = space.bounds()
         names = [c.name for c in space.coordinates]
-        for name, (low, high) in cfg.sim.condition.limits_deg().items():
+        for name, (low, high) in cfg.sim.condition.engaged_deg().items():
             if name in names and not space.coarse(name):
                 sl = space.control_slice(name)
                 ref = load_reference(cfg.reference, cfg.sim.model.subject)
@@ -160,7 +160,7 @@ def held_reference(cfg: ScenarioConfig) -> CurveSet:
     servo should not pull against the device); the others start clipped through ``start_vector``."""
     ref = load_reference(cfg.reference, cfg.sim.model.subject)
     space = {c.name for c in cfg.space.coordinates if not cfg.space.coarse(c.name)}
-    held = {n: lim for n, lim in cfg.sim.condition.limits_deg().items() if n not in space}
+    held = {n: lim for n, lim in cfg.sim.condition.engaged_deg().items() if n not in space}
     if cfg.start != "within_stops" or not held:
         return ref
     values = ref.values.copy()

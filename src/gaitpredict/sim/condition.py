@@ -4,7 +4,10 @@
 and sign conventions, degrees, centimetres and kilograms:
 
 - ``stops``: a joint stop on any actuated coordinate (a brace, an orthosis' limit), one or both
-  sides; a stiff joint limit (MuJoCo solref ``stiffness_s``).
+  sides; a stiff joint limit (MuJoCo solref ``stiffness_s``) that engages ``margin_deg`` before
+  each stated angle, so that the limit's give under a swinging joint stays within it (the knee
+  swinging into a stop at 20 deg passed it by 0.6-0.8 deg with no margin; with 1 deg it peaks
+  at 19.4-19.7, benchmarks/stop_margin.py).
 - ``locks``: a joint held at one angle (a locked orthosis), a stop with both sides at the angle.
 - ``torque_limits``: the joint torque a coordinate can produce, as a fraction of the model's limit,
   in one direction (``negative``: e.g. plantarflexion at the ankle, flexion at the knee) or both.
@@ -29,6 +32,8 @@ from gaitpredict.model.skeleton import BodyChanges
 
 #: Time constant (s, MuJoCo solref) of a stiff joint stop: penetration under load below 1 deg.
 STOP_STIFFNESS_S = 0.005
+#: How far before its stated angle a stop engages (deg): more than the limit's give (module docstring).
+STOP_MARGIN_DEG = 1.0
 
 #: The model's segments (OpenSim gait2392 body names) that can carry an added mass.
 SEGMENTS = ("pelvis", "femur_r", "tibia_r", "talus_r", "calcn_r", "toes_r", "femur_l", "tibia_l", "talus_l",
@@ -43,15 +48,18 @@ _FRACTION = Rule("a value in [0.0, 1.0]", lambda v: 0.0 <= v <= 1.0,
                  hint=lambda v: f" (a fraction of the model's limit: {v:g} % is {v / 100:g})" if 1 < v <= 100 else "")
 
 
-@checked(coordinate=ACTUATED_COORDINATE, min_deg=_ANGLE, max_deg=_ANGLE, stiffness_s=between(0.0, 1.0, low_open=True))
+@checked(coordinate=ACTUATED_COORDINATE, min_deg=_ANGLE, max_deg=_ANGLE, stiffness_s=between(0.0, 1.0, low_open=True),
+         margin_deg=between(0.0, 10.0))
 @dataclass(frozen=True)
 class JointStop:
-    """The coordinate stays within [min_deg, max_deg] (either may be none: that side is free)."""
+    """The coordinate stays within [min_deg, max_deg] (either may be none: that side is free); the
+    simulated stop engages ``margin_deg`` inside each stated angle."""
 
     coordinate: str
     min_deg: float | None = None
     max_deg: float | None = None
     stiffness_s: float = STOP_STIFFNESS_S
+    margin_deg: float = STOP_MARGIN_DEG
 
     def __post_init__(self):
         if self.min_deg is None and self.max_deg is None:
@@ -59,6 +67,9 @@ class JointStop:
         if self.min_deg is not None and self.max_deg is not None and not self.min_deg < self.max_deg:
             raise ConfigError(f"JointStop {self.coordinate}: expected min_deg < max_deg, found "
                               f"{self.min_deg} and {self.max_deg} (a joint held at one angle is a lock)")
+        if self.min_deg is not None and self.max_deg is not None and not self.max_deg - self.min_deg > 2 * self.margin_deg:
+            raise ConfigError(f"JointStop {self.coordinate}: expected max_deg - min_deg > 2 x margin_deg "
+                              f"({2 * self.margin_deg:g} deg), found {self.max_deg - self.min_deg:g}")
 
 
 @checked(coordinate=ACTUATED_COORDINATE, angle_deg=_ANGLE, stiffness_s=between(0.0, 1.0, low_open=True))
@@ -149,11 +160,21 @@ class ConditionConfig:
             out[lock.coordinate] = (lock.angle_deg, lock.angle_deg)
         return out
 
+    def engaged_deg(self) -> dict[str, tuple[float, float]]:
+        """``limits_deg`` where the simulated stops engage: each stop ``margin_deg`` inside its
+        stated angles (a lock as stated)."""
+        out = self.limits_deg()
+        for s in self.stops:
+            if s.coordinate not in {x.coordinate for x in self.locks}:
+                lo, hi = out[s.coordinate]
+                out[s.coordinate] = (lo + s.margin_deg, hi - s.margin_deg)
+        return out
+
     def runtime(self) -> Condition:
         """The per-simulation part (rad, fractions)."""
         stiffness = {s.coordinate: s.stiffness_s for s in self.stops} | {x.coordinate: x.stiffness_s for x in self.locks}
         stops = tuple((name, math.radians(lo) if math.isfinite(lo) else lo, math.radians(hi) if math.isfinite(hi) else hi,
-                       stiffness[name]) for name, (lo, hi) in self.limits_deg().items())
+                       stiffness[name]) for name, (lo, hi) in self.engaged_deg().items())
         torque = tuple((t.coordinate, t.fraction if t.direction != "positive" else 1.0,
                         t.fraction if t.direction != "negative" else 1.0) for t in self.torque_limits)
         return Condition(stops=stops, torque_scale=torque)
