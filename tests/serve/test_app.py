@@ -149,3 +149,35 @@ def test_serve_listens_locally_unless_asked_and_warns_when_asked(tmp_path, monke
     assert "WARNING: listening on 0.0.0.0" in capsys.readouterr().err
     assert main(["serve", "--port", "70000", "--runs", str(tmp_path / "runs")]) == 2
     assert "expected 1..65535" in capsys.readouterr().err
+
+
+def test_a_several_seeds_run_shows_its_chosen_seed_with_the_seeds_band(client):
+    from gaitpredict.cli import main
+
+    run = client.runs / "multi"
+    assert main(["predict", "--scenario", "afo_right", "--seeds", "2", "--run-dir", str(run), "--set", "cycles=3",
+                 "--set", "scored_cycles=2", "--set", "objective.heading.weight=0", "--set", "search.popsize=4",
+                 "--set", "search.max_generations=1", "--no-robustness", "--no-report", "--executor", "serial"]) == 0
+    consensus = json.loads((run / "consensus.json").read_text())
+    listed = {r["id"]: r for r in client.get("/api/runs").json()}
+    assert listed["multi"]["seeds"] == 2 and listed["multi"]["state"] == "finished"
+    chosen = json.loads((run / consensus["prediction_dir"] / "prediction.json").read_text())
+    assert listed["multi"]["objective"] == chosen["objective"]
+    assert client.get("/api/runs/multi/files/prediction.json").json()["vector"] == chosen["vector"]
+    plots = client.get("/api/runs/multi/plots").json()
+    band = plots["seeds"]
+    assert band["seeds"] == [1, 2] and band["prediction_seed"] == consensus["prediction_seed"]
+    rows = {r["coordinate"]: r for r in consensus["coordinates"]}
+    for name in ("knee_angle_r", "pelvis_ty"):  # in the plots' units: deg, and m for a translation
+        scale = 0.01 if rows[name]["unit"] == "cm" else 1.0
+        np.testing.assert_allclose(band["coordinates"][name]["mean"], np.array(rows[name]["mean_cycle"]) * scale)
+        np.testing.assert_allclose(band["coordinates"][name]["spread"], np.array(rows[name]["spread_band"]) * scale)
+        assert len(band["coordinates"][name]["mean"]) == len(plots["coordinates"][name]["reference"])
+    assert abs(np.mean(band["coordinates"]["pelvis_ty"]["mean"]) - np.mean(plots["coordinates"]["pelvis_ty"]["reference"])) < 0.05
+    assert max(band["coordinates"]["ankle_angle_r"]["spread"]) > 0  # two searches, two walks
+    assert client.get("/api/runs/multi/scene").status_code == 200
+    # a consensus pointing outside its seeds is a one-line error, not a file read
+    (run / "consensus.json").write_text(json.dumps(consensus | {"prediction_dir": "../secret"}))
+    assert _one_line_error(client.get("/api/runs/multi/plots"), 400).startswith(
+        "run multi: consensus.json: 'prediction_dir' expected one of ['seed-1', 'seed-2']")
+    assert "multi" not in {r["id"] for r in client.get("/api/runs").json()}

@@ -1,6 +1,7 @@
 """The real page in headless Chromium (Debian's, WebGL through SwiftShader): it loads without console
 errors, a short prediction is started from the form, progress events arrive (in a second tab too),
-the 3D view draws pixels that change between frames, the plots appear and a download is a valid .mot."""
+the 3D view draws pixels that change between frames, the plots appear and a download is a valid .mot;
+a several-seeds run in the folder shows with the seeds' spread shaded on its plots."""
 
 import io
 import os
@@ -94,4 +95,18 @@ def test_page_predicts_and_shows_the_gait(live, tmp_path):
         assert report.ok and "<h1>Gait prediction" in report.text()  # written when first asked for
         shot = os.environ.get("GAITPREDICT_SCREENSHOT")
         page.screenshot(path=shot or str(tmp_path / "page.png"), full_page=False)
+        # a several-seeds run written into the folder is listed; shown, its plots shade the seeds' spread
+        from gaitpredict.cli import main
+
+        assert main(["predict", "--scenario", "afo_right", "--seeds", "2", "--run-dir", str(live.runs / "multi"),
+                     "--set", "cycles=3", "--set", "scored_cycles=2", "--set", "objective.heading.weight=0",
+                     "--set", "search.popsize=4", "--set", "search.max_generations=1", "--no-robustness", "--no-report",
+                     "--executor", "serial"]) == 0
+        page.reload()
+        page.wait_for_selector("body[data-ready='1']", timeout=60000)
+        page.click("tr[data-run='multi'] button.show")
+        page.wait_for_function("() => document.querySelectorAll('#fig1 svg path.band').length >= 6", timeout=60000)
+        assert "2 searches (seeds 1, 2)" in page.locator("#summary").text_content()
+        assert "(2 seeds)" in page.locator("tr[data-run='multi']").text_content()
+        assert errors == [], errors
         browser.close()

@@ -33,6 +33,8 @@ from gaitpredict.sim.rollout import Rollout
 
 #: Where a multi-seed run lists its seeds and their directories.
 SEEDS_FILE = "seeds.json"
+#: Where the consensus of a multi-seed run's seeds (their predictions) is written.
+CONSENSUS_FILE = "consensus.json"
 #: What a seed's ``prediction.json`` must hold for the consensus.
 PREDICTION_KEYS = ("objective", "fitness", "constraints_met", "generations", "search_wall_s")
 #: A seed's spread counts as small at most this share of the predicted change, or this many deg.
@@ -201,7 +203,7 @@ def consensus(run_dir: Path, *, choice: str = "best", walks: int = 1, executor=N
                 "spread_band": (stack[:, :, j].std(axis=0) * k).round(4).tolist(),
                 "reference_cycle": (ref[:, j] * k).round(4).tolist()})
         out["agreed"] = agreed_compensations([compensations(stack[s], ref) for s in range(len(walked))])
-    write_json(run_dir / ("consensus.json" if choice == "best" else f"consensus_{choice}.json"), out)
+    write_json(run_dir / (CONSENSUS_FILE if choice == "best" else f"consensus_{choice}.json"), out)
     return out
 
 

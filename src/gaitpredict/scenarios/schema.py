@@ -144,8 +144,9 @@ class Objective:
     #: Every stop and lock of the condition sets a constraint (module docstring).
     device_constraints: bool = True
     device_constraint_weight: float = 1.0
-    #: A device's constraint allows this much beyond the stop or either side of the lock (deg): the
-    #: device is stiff, not rigid (a servo pressing on a stop moves it by a fraction of a degree).
+    #: A device's constraint allows this much beyond the stop's stated angle or either side of the
+    #: lock (deg): the device is stiff, not rigid (a servo pressing on it moves it by a fraction of a
+    #: degree; a stop engages ``margin_deg`` inside its stated angle to keep that give within it).
     device_tolerance_deg: float = 1.0
     heading: Heading = field(default_factory=Heading)
     speed: Speed = field(default_factory=Speed)

@@ -193,7 +193,7 @@ def create_app(runs: Path, *, start_queue: bool = True, max_waiting: int = 4) ->
         return JSONResponse({"place": jobs.submit(rid, resume=True)})
 
     def _finished(rid: str) -> Path:
-        d = store.run_dir(rid)
+        d = store.prediction_dir(rid)
         if not (d / "prediction.json").is_file():
             raise GaitError(f"run {rid}: no prediction (yet)")
         return d

@@ -2,7 +2,9 @@
 
 A run started from the app has ``serve.json`` (what was asked: the scenario, the edits, the warm
 start's source) beside the prediction's own files; its worker writes ``job.json`` (stage, state,
-error). Uploaded scenario files live in ``<runs>/_scenarios/``. Every name that arrives in a request
+error). A several-seeds run (``gaitpredict predict --seeds N`` into the folder) is one run of the
+list once its consensus is written: it shows the seed its consensus chose, with the seeds' spread.
+Uploaded scenario files live in ``<runs>/_scenarios/``. Every name that arrives in a request
 (a run id, a file name, a scenario name) is checked against a pattern before it touches a path, and
 the path is resolved and checked to lie inside the folder it belongs to.
 """
@@ -17,6 +19,7 @@ import time
 from pathlib import Path
 
 from gaitpredict.errors import GaitError
+from gaitpredict.predict.seeds import CONSENSUS_FILE, SEEDS_FILE, read_listing
 from gaitpredict.rundir import read_json, write_json, write_text
 
 RUN_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,99}")
@@ -45,14 +48,29 @@ class Store:
         path = (self.root / run_id).resolve()
         if path.parent != self.root:
             raise GaitError(f"run id {run_id!r}: not a run of this folder")
-        if exists and not (path / "config.json").is_file() and not (path / "serve.json").is_file():
+        if exists and not any((path / f).is_file() for f in ("config.json", "serve.json", SEEDS_FILE)):
             raise GaitError(f"run {run_id!r}: no such run")
         return path
+
+    def prediction_dir(self, run_id: str) -> Path:
+        """Where run ``run_id``'s prediction lies: its own directory or, for a several-seeds run, the
+        directory of the seed its consensus chose (one of its listed seeds)."""
+        d = self.run_dir(run_id)
+        if not (d / SEEDS_FILE).is_file():
+            return d
+        dirs = read_listing(d)["dirs"]
+        if not (d / CONSENSUS_FILE).is_file():
+            raise GaitError(f"run {run_id}: no consensus of its seeds (yet)")
+        chosen = read_json(d / CONSENSUS_FILE).get("prediction_dir")
+        if chosen not in dirs:
+            raise GaitError(f"run {run_id}: {CONSENSUS_FILE}: 'prediction_dir' expected one of {dirs}, "
+                            f"found {str(chosen)[:40]!r}")
+        return d / chosen
 
     def download(self, run_id: str, name: str) -> Path:
         if name not in DOWNLOADS:
             raise GaitError(f"{name[:40]!r}: not a file a run offers ({', '.join(DOWNLOADS)})")
-        path = self.run_dir(run_id) / name
+        path = self.prediction_dir(run_id) / name
         if not path.is_file():
             raise GaitError(f"run {run_id}: no {name} (yet)")
         return path
@@ -124,7 +142,8 @@ class Store:
         """Every prediction run in the folder, newest first."""
         out = []
         for p in self.root.iterdir():
-            if p.is_dir() and RUN_ID.fullmatch(p.name) and ((p / "serve.json").is_file() or (p / "prediction.json").is_file()):
+            if p.is_dir() and RUN_ID.fullmatch(p.name) and any((p / f).is_file() for f in ("serve.json", "prediction.json",
+                                                                                        CONSENSUS_FILE)):
                 try:
                     out.append(self.summary(p.name))
                 except (GaitError, OSError, ValueError, KeyError):
@@ -132,7 +151,7 @@ class Store:
         return sorted(out, key=lambda r: r["created"], reverse=True)
 
     def summary(self, run_id: str) -> dict:
-        d = self.run_dir(run_id)
+        d = self.prediction_dir(run_id)
         spec = read_json(d / "serve.json") if (d / "serve.json").is_file() else {}
         job = read_json(d / "job.json") if (d / "job.json").is_file() else {}
         pred = read_json(d / "prediction.json") if (d / "prediction.json").is_file() else None
@@ -147,7 +166,8 @@ class Store:
                 "state": state, "stage": job.get("stage"), "error": job.get("error"),
                 "objective": pred["objective"] if pred else None, "generations": pred["generations"] if pred else None,
                 "search_wall_s": pred["search_wall_s"] if pred else None, "title": pred.get("title") if pred else None,
-                "robustness": (d / "robustness.json").is_file()}
+                "robustness": (d / "robustness.json").is_file(),
+                "seeds": len(read_listing(d.parent)["seeds"]) if d.name != run_id else None}
 
     def write_spec(self, run_id: str, spec: dict) -> None:
         write_json(self.run_dir(run_id, exists=False) / "serve.json", spec)

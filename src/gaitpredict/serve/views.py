@@ -5,7 +5,9 @@ position and rotation for the prediction and for the reference played kinematica
 the page's own WebGL renderer draws them. ``plots``: the Figure-1 cycle (the 13th) of the
 prediction, of every successful robustness run and of the reference (deg, or m), the vertical GRF
 over that cycle against the measured one (body weights), the convergence per generation, and the
-realism table. Both are cached in the run directory (written atomically) once computed.
+realism table; for a seed of a several-seeds run (``predict --seeds``), the seeds' mean scored cycle
+and spread per coordinate (the band the plots shade). Both are cached in the run directory
+(written atomically) once computed.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitpredict import coordinates as C
+from gaitpredict.predict.seeds import CONSENSUS_FILE, SEEDS_FILE, read_listing
 from gaitpredict.rundir import read_json, write_text
 
 FPS = 30
@@ -32,8 +35,9 @@ def _f32(a: np.ndarray) -> str:
 
 def _cached(run_dir: Path, name: str, build) -> dict:
     path = Path(run_dir) / name
-    source = Path(run_dir) / "prediction.json"
-    if path.is_file() and path.stat().st_mtime >= source.stat().st_mtime:
+    sources = [Path(run_dir) / "prediction.json", Path(run_dir).parent / CONSENSUS_FILE]
+    newest = max(p.stat().st_mtime for p in sources if p.is_file())
+    if path.is_file() and path.stat().st_mtime >= newest:
         return read_json(path)
     data = build(Path(run_dir))
     write_text(path, json.dumps(data, separators=(",", ":")))
@@ -153,4 +157,23 @@ def _plots(run_dir: Path) -> dict:
             "constraints": [{"description": c["description"], "mean": c["mean_scored"], "violation": c["violation"]}
                             for c in pred.get("constraints", [])],
             "robustness": None if rob is None else {k2: rob[k2] for k2 in ("n", "walked", "constraints_held", "cycles",
-                                                                            "jitter")}}
+                                                                            "jitter")},
+            "seeds": seeds_band(run_dir)}
+
+
+def seeds_band(run_dir: Path) -> dict | None:
+    """When ``run_dir`` is a seed of a several-seeds run: its consensus, as the plots draw it (the
+    seeds, the one shown, and per coordinate the mean of the seeds' mean scored cycles and their
+    spread at each percent of the cycle, in the plots' units); else None."""
+    parent = Path(run_dir).parent
+    if not (parent / SEEDS_FILE).is_file() or not (parent / CONSENSUS_FILE).is_file():
+        return None
+    listing = read_listing(parent)
+    if Path(run_dir).name not in listing["dirs"]:
+        return None
+    c = read_json(parent / CONSENSUS_FILE)
+    to_view = {"cm": 0.01, "deg": 1.0}
+    return {"seeds": listing["seeds"], "walked": c["walked"], "prediction_seed": c["prediction_seed"],
+            "coordinates": {r["coordinate"]: {"mean": [v * to_view[r["unit"]] for v in r["mean_cycle"]],
+                                              "spread": [v * to_view[r["unit"]] for v in r["spread_band"]],
+                                              "small": r["small"]} for r in c["coordinates"]}}

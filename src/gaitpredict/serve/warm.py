@@ -49,7 +49,7 @@ def nearest(store, family: str, resolved_text: str, labels: list[str]) -> str | 
     for run in store.runs():
         if run["family"] != family or run["state"] != "finished":
             continue
-        d = store.run_dir(run["id"])
+        d = store.prediction_dir(run["id"])
         try:
             if not (d / FINAL_FILE).is_file() or read_json(d / "run.json").get("labels") != labels:
                 continue

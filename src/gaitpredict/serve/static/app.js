@@ -188,6 +188,8 @@ function renderSummary(p, c) {
     ...p.constraints.map((x) => [x.description, x.mean === null ? "not scored (no cycle completed)"
       : `${fmt(x.mean)} (mean of the scored cycles; ${x.violation === 0 ? "met" : "NOT met"})`]),
     ["robustness", p.robustness ? `${p.robustness.walked}/${p.robustness.n} walked ${p.robustness.cycles} cycles; constraints held in ${p.robustness.constraints_held}` : "not run"]];
+  if (p.seeds) rows.push(["seeds", `${p.seeds.seeds.length} searches (seeds ${p.seeds.seeds.join(", ")}), ${p.seeds.walked} walked; `
+    + `shown: seed ${p.seeds.prediction_seed}, the best secondary criterion; purple band: the seeds' mean scored cycle +- their spread`]);
   if (c) rows.push(["comparison objective", fmt(c.summary.objective, 6)]);
   for (const [k, v] of rows) { const tr = node("tr"); tr.append(node("th", {}, k), node("td", {}, String(v))); t.appendChild(tr); }
   $("summary").replaceChildren(t);
@@ -205,7 +207,13 @@ function renderPlots(p, c) {
     if (d.prediction) series.push({ x: pct, y: d.prediction, colour: "#d9593f", width: 2, label: "prediction" });
     if (c && c.coordinates[n] && c.coordinates[n].prediction) series.push({ x: pct, y: c.coordinates[n].prediction, colour: "#3f6fd9", width: 2, dash: "5 3", label: "comparison" });
     const hlines = (p.limits[n] || []).map((y) => ({ y }));
-    fig.appendChild(Plots.line({ title: `${n} (${d.unit})`, series, hlines,
+    const seeds = p.seeds && p.seeds.coordinates[n], bands = [];
+    if (seeds) {  // the seeds' mean scored cycle, +- their spread
+      bands.push({ x: pct, lo: seeds.mean.map((v, i) => v - seeds.spread[i]), hi: seeds.mean.map((v, i) => v + seeds.spread[i]),
+                   colour: "#8a5bd6", opacity: 0.25, label: "seeds' spread" });
+      series.push({ x: pct, y: seeds.mean, colour: "#8a5bd6", width: 1.5, dash: "2 2", label: "seeds' mean" });
+    }
+    fig.appendChild(Plots.line({ title: `${n} (${d.unit})`, series, bands, hlines,
       xlabel: p.cycle ? `% of gait cycle ${p.cycle}` : "reference only: no cycle completed" }));
   }
   const grf = $("grf");
@@ -253,7 +261,7 @@ async function refreshRuns() {
   t.appendChild(head);
   for (const r of state.runs) {
     const tr = node("tr", { "data-run": r.id });
-    [r.id, r.state + (r.error ? `: ${r.error}` : ""), fmt(r.objective, 5), fmt(r.generations), fmt(r.search_wall_s), r.warm_from || "-",
+    [r.seeds ? `${r.id} (${r.seeds} seeds)` : r.id, r.state + (r.error ? `: ${r.error}` : ""), fmt(r.objective, 5), fmt(r.generations), fmt(r.search_wall_s), r.warm_from || "-",
      (r.edits || []).join(", ") || "-"].forEach((v) => tr.appendChild(node("td", {}, String(v))));
     const act = node("td");
     if (r.state === "finished") {

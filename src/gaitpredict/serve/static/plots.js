@@ -1,4 +1,4 @@
-// Line plots as SVG: axes, ticks, labelled series, horizontal marker lines. Written for this page.
+// Line plots as SVG: axes, ticks, labelled series, shaded bands, horizontal marker lines. Written for this page.
 "use strict";
 
 const Plots = (() => {
@@ -18,12 +18,15 @@ const Plots = (() => {
     return out;
   }
 
-  // spec: {title, xlabel, ylabel, width, height, series: [{x, y, colour, width, opacity, dash, label}], hlines: [{y, label}]}
+  // spec: {title, xlabel, ylabel, width, height, series: [{x, y, colour, width, opacity, dash, label}],
+  //        bands: [{x, lo, hi, colour, opacity, label}] (shaded between lo and hi, under the series), hlines: [{y, label}]}
   function line(spec) {
     const W = spec.width || 300, H = spec.height || 190, m = { l: 44, r: 8, t: 20, b: 30 };
     const svg = el("svg", { width: W, height: H, viewBox: `0 0 ${W} ${H}`, class: "plot" });
     const series = spec.series.filter((s) => s.y && s.y.length);
-    const xs = series.flatMap((s) => s.x), ys = series.flatMap((s) => s.y).concat((spec.hlines || []).map((h) => h.y));
+    const bands = (spec.bands || []).filter((b) => b.lo && b.lo.length);
+    const xs = series.flatMap((s) => s.x), ys = series.flatMap((s) => s.y).concat((spec.hlines || []).map((h) => h.y),
+                                                                                 bands.flatMap((b) => b.lo.concat(b.hi)));
     const finite = (a) => a.filter((v) => v !== null && Number.isFinite(v));
     let [x0, x1] = [Math.min(...finite(xs)), Math.max(...finite(xs))], [y0, y1] = [Math.min(...finite(ys)), Math.max(...finite(ys))];
     if (!Number.isFinite(x0)) { x0 = 0; x1 = 1; }
@@ -41,6 +44,12 @@ const Plots = (() => {
     }
     for (const h of spec.hlines || []) {
       el("line", { x1: m.l, x2: W - m.r, y1: Y(h.y), y2: Y(h.y), stroke: "#555", "stroke-dasharray": "4 3" }, svg);
+    }
+    for (const b of bands) {
+      const upper = b.hi.map((v, i) => `${X(b.x[i]).toFixed(1)},${Y(v).toFixed(1)}`);
+      const lower = b.lo.map((v, i) => `${X(b.x[i]).toFixed(1)},${Y(v).toFixed(1)}`).reverse();
+      el("path", { d: `M${upper.join("L")}L${lower.join("L")}Z`, fill: b.colour, opacity: b.opacity ?? 0.25, stroke: "none",
+                   class: "band" }, svg).dataset.label = b.label || "";
     }
     for (const s of series) {
       const pts = s.y.map((v, i) => (v === null || !Number.isFinite(v) ? null : `${X(s.x[i]).toFixed(1)},${Y(v).toFixed(1)}`));
