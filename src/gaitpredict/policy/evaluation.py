@@ -28,8 +28,8 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
     """A row per C0 cycle: walked cycles, success, failure, tracking RMS; and success counts.
 
     With ``knee_brace_deg`` the right knee is braced at that flexion and each reference's knee
-    curve is clipped there (the stiff-knee prediction's starting point); rows add the right
-    knee's peak flexion."""
+    curve is clipped where the stop engages (the stiff-knee prediction's starting point); rows add
+    the right knee's peak flexion."""
     from dataclasses import replace
 
     from gaitpredict.curves.modification import clip_offsets
@@ -37,13 +37,14 @@ def evaluate_policy(policy, *, cycles: int = 15, cfg: SimConfig = SimConfig(), l
 
     library = library or subject_library(cfg.model.subject)
     brace = () if knee_brace_deg is None else (JointStop("knee_angle_r", min_deg=-knee_brace_deg),)
-    sim = Simulator(replace(cfg, condition=ConditionConfig(stops=brace)))
+    condition = ConditionConfig(stops=brace)
+    sim = Simulator(replace(cfg, condition=condition))
     rows = []
     for k, curves in enumerate(library):
         if knee_brace_deg is not None:
             j = curves.coordinate_names.index("knee_angle_r")
             values = curves.values.copy()
-            values[j] += np.radians(clip_offsets(curves, "knee_angle_r", -knee_brace_deg, np.inf))
+            values[j] += np.radians(clip_offsets(curves, "knee_angle_r", condition.engaged_deg()["knee_angle_r"][0], np.inf))
             curves = curves.derived(name=curves.name, positions=curves.positions, values=values, changed=[j])
         r = sim.run(curves, start_phase=0.0, cycles=cycles, policy=policy)
         ok = r.success and r.cycles_completed >= cycles
