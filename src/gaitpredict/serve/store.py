@@ -55,17 +55,21 @@ class Store:
     def prediction_dir(self, run_id: str) -> Path:
         """Where run ``run_id``'s prediction lies: its own directory or, for a several-seeds run, the
         directory of the seed its consensus chose (one of its listed seeds)."""
+        return self._prediction(run_id)[0]
+
+    def _prediction(self, run_id: str) -> tuple[Path, int | None]:
+        """``prediction_dir`` and how many seeds the run has (None: a single search)."""
         d = self.run_dir(run_id)
         if not (d / SEEDS_FILE).is_file():
-            return d
-        dirs = read_listing(d)["dirs"]
+            return d, None
+        listing = read_listing(d)
         if not (d / CONSENSUS_FILE).is_file():
             raise GaitError(f"run {run_id}: no consensus of its seeds (yet)")
         chosen = read_json(d / CONSENSUS_FILE).get("prediction_dir")
-        if chosen not in dirs:
-            raise GaitError(f"run {run_id}: {CONSENSUS_FILE}: 'prediction_dir' expected one of {dirs}, "
+        if chosen not in listing["dirs"]:
+            raise GaitError(f"run {run_id}: {CONSENSUS_FILE}: 'prediction_dir' expected one of {listing['dirs']}, "
                             f"found {str(chosen)[:40]!r}")
-        return d / chosen
+        return d / chosen, len(listing["seeds"])
 
     def download(self, run_id: str, name: str) -> Path:
         if name not in DOWNLOADS:
@@ -151,7 +155,7 @@ class Store:
         return sorted(out, key=lambda r: r["created"], reverse=True)
 
     def summary(self, run_id: str) -> dict:
-        d = self.prediction_dir(run_id)
+        d, seeds = self._prediction(run_id)
         spec = read_json(d / "serve.json") if (d / "serve.json").is_file() else {}
         job = read_json(d / "job.json") if (d / "job.json").is_file() else {}
         pred = read_json(d / "prediction.json") if (d / "prediction.json").is_file() else None
@@ -167,7 +171,7 @@ class Store:
                 "objective": pred["objective"] if pred else None, "generations": pred["generations"] if pred else None,
                 "search_wall_s": pred["search_wall_s"] if pred else None, "title": pred.get("title") if pred else None,
                 "robustness": (d / "robustness.json").is_file(),
-                "seeds": len(read_listing(d.parent)["seeds"]) if d.name != run_id else None}
+                "seeds": seeds}
 
     def write_spec(self, run_id: str, spec: dict) -> None:
         write_json(self.run_dir(run_id, exists=False) / "serve.json", spec)

@@ -6,7 +6,7 @@ and sign conventions, degrees, centimetres and kilograms:
 - ``stops``: a joint stop on any actuated coordinate (a brace, an orthosis' limit), one or both
   sides; a stiff joint limit (MuJoCo solref ``stiffness_s``) that engages ``margin_deg`` before
   each stated angle, so that the limit's give under a swinging joint stays within it (the knee
-  swinging into a stop at 20 deg passed it by 0.6-0.8 deg with no margin; with 1 deg it peaks
+  swinging into a stop at 20 deg passed it by 0.4-0.8 deg with no margin; with 1 deg it peaks
   at 19.4-19.7, benchmarks/stop_margin.py).
 - ``locks``: a joint held at one angle (a locked orthosis), a stop with both sides at the angle.
 - ``torque_limits``: the joint torque a coordinate can produce, as a fraction of the model's limit,
@@ -163,9 +163,9 @@ class ConditionConfig:
     def engaged_deg(self) -> dict[str, tuple[float, float]]:
         """``limits_deg`` where the simulated stops engage: each stop ``margin_deg`` inside its
         stated angles (a lock as stated)."""
-        out = self.limits_deg()
+        out, locked = self.limits_deg(), {x.coordinate for x in self.locks}
         for s in self.stops:
-            if s.coordinate not in {x.coordinate for x in self.locks}:
+            if s.coordinate not in locked:
                 lo, hi = out[s.coordinate]
                 out[s.coordinate] = (lo + s.margin_deg, hi - s.margin_deg)
         return out
