@@ -174,6 +174,8 @@ def main() -> None:
         "targets": {"policy_steps_per_s_min": 3000, "fraction_of_physics_limit_min": 0.8},
         "stock_sb3_reference_steps_per_s": 488,
     }
+    if OUT.exists():  # the training runs' times measured by benchmarks/from_scratch.py stay
+        result |= {k: v for k, v in json.loads(OUT.read_text()).items() if k == "recipe_from_scratch"}
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))

@@ -93,7 +93,7 @@ class PPOConfig:
     checkpoint_every_s: float = 0.0
     torch_threads: int = 1
     #: Start from another run's checkpoint.pt or a policy .npz ("shipped": the shipped policy), e.g.
-    #: to fine-tune with the stiff-knee augmentation; "" trains from scratch.
+    #: to continue with the variation of a later stage; "" trains from scratch.
     init_from: str = ""
 
 
