@@ -110,6 +110,10 @@ def evaluate(dirs: list[Path], name: str, every: int) -> dict:
     from gaitpredict.policy.evaluation import evaluate_policy
     from gaitpredict.predict.evaluate import load_policy
 
+    for d in dirs:  # before the walk tests, not after
+        missing = [n for n in ("metrics.csv", "run.json", "source.txt") if not (d / n).is_file()]
+        if missing:
+            sys.exit(f"{d}: no {', '.join(missing)} (kept by the watch part beside the snapshots)")
     snaps = _snapshots(dirs)
     chosen = [s for k, s in enumerate(snaps) if k % every == every - 1 or k == len(snaps) - 1]
     curve = []
