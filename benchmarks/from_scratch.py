@@ -61,20 +61,24 @@ def watch(run: Path, snapshots: Path, poll_s: float = 5.0) -> None:
     snapshots.mkdir(parents=True, exist_ok=True)
     (snapshots / "source.txt").write_text(f"{run}\n")
     policy, last = run / "policy.npz", None
+
+    def copy(name: str) -> None:
+        shutil.copyfile(run / name, snapshots / f"{name}.tmp")
+        (snapshots / f"{name}.tmp").replace(snapshots / name)
+
     while True:
         running = _training_running(run)
         if policy.exists() and policy.stat().st_mtime_ns != last:
             last = policy.stat().st_mtime_ns
-            time.sleep(1.0)  # the checkpoint and its metrics row are written together; let both land
-            tmp = snapshots / "policy.tmp.npz"
-            shutil.copyfile(policy, tmp)
-            samples = NumpyPolicy.load(tmp).meta["samples"]
-            tmp.replace(snapshots / f"policy_{samples}.npz")
-            for name in ("metrics.csv", "run.json"):
-                shutil.copyfile(run / name, snapshots / f"{name}.tmp")
-                (snapshots / f"{name}.tmp").replace(snapshots / name)
+            time.sleep(1.0)  # let the checkpoint's files land
+            copy("policy.npz")
+            samples = NumpyPolicy.load(snapshots / "policy.npz").meta["samples"]
+            (snapshots / "policy.npz").replace(snapshots / f"policy_{samples}.npz")
+            copy("run.json")
+            copy("metrics.csv")
             print(f"{samples} samples", flush=True)
         if not running:
+            copy("metrics.csv")  # every row, the last checkpoint's included
             return
         time.sleep(poll_s)
 
@@ -88,6 +92,8 @@ def _snapshots(dirs: list[Path]) -> list[dict]:
         steps = sorted(int(f.stem.split("_")[1]) for f in d.glob("policy_*.npz"))
         if not steps:
             sys.exit(f"{d}: no snapshots")
+        if steps[-1] not in wall:
+            sys.exit(f"{d / 'metrics.csv'}: no row for the snapshot of {steps[-1]} samples (copy the run's final metrics.csv)")
         for n in steps:
             out.append({"stage": d.name, "stage_index": stage, "file": d / f"policy_{n}.npz",
                         "stage_samples": n, "samples": offset_samples + n,
@@ -120,8 +126,7 @@ def evaluate(dirs: list[Path], name: str, every: int) -> dict:
     for s in chosen:
         table = evaluate_policy(load_policy(str(s["file"])), cycles=15)
         point = {k: v for k, v in s.items() if k != "file"} | {
-            "train_walks": table["train_success"], "heldout_walks": table["heldout_success"]} | walk_summary(table) | {
-            "human_like": table["human_like"]}  # walks of 15 cycles within every limit
+            "train_walks": table["train_success"], "heldout_walks": table["heldout_success"]} | walk_summary(table)
         curve.append(point)
         print(f"{s['stage']} {s['stage_samples']:>9} ({s['training_min']:.1f} min): walks {point['train_walks']}/8 "
               f"+ {point['heldout_walks']}/3 held out, human-like {point['human_like']}/11", flush=True)

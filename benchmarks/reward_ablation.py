@@ -58,7 +58,7 @@ def walk_summary(walk: dict) -> dict:
     ds = [w["double_support_pct"] for w in worst if w.get("double_support_pct")]
     checks = [r["realism"].get("checks", {}) for r in rows]
     return {"cycles_walked": [r["cycles_walked"] for r in rows], "walk_15": sum(r["success"] for r in rows),
-            "human_like": sum(bool(r["human_like"]) for r in rows), "walks": len(rows),
+            "human_like": walk["human_like"], "walks": len(rows),  # walks of 15 cycles within every limit
             "walks_within_limit": {k: sum(bool(c.get(k)) for c in checks) for k in LIMITS},
             "flight_pct_max": over("flight_pct", max),
             "double_support_pct_range": [round(min(d[0] for d in ds), 1), round(max(d[1] for d in ds), 1)] if ds else None,
